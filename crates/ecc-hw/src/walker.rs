@@ -536,7 +536,7 @@ impl Walker {
             && self.t - self.t_last_strike >= self.cfg.min_step_time
         {
             heel_strike = true;
-            self.follow.on_heel_strike(&x);
+            self.follow.on_heel_strike(&x.theta);
             self.steps += 1;
             self.step_lengths +=
                 2.0 * self.follow.model().params().l * ecc_core::math::sin(0.5 * (x.theta[0] - x.theta[1]));

@@ -75,6 +75,37 @@ print(json.dumps({"counts": counts, "report": report}))
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// The same walk over DYNAMIXEL Protocol 2.0: the virtual robot's plant behind three X-series
+/// servos in current mode on a pseudo-terminal (SYNC_WRITE goal current, SYNC_READ of present
+/// current, velocity and position every tick), the same walker and the same gains.
+#[test]
+fn walks_the_virtual_robot_over_dynamixel() {
+    let _one_at_a_time = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut cfg: AppConfig = toml::from_str("duration = 10.0\n[virtual_robot]\nbus = \"dynamixel\"").unwrap();
+    cfg.no_log = true;
+    let out = execute(&cfg, Arc::new(AtomicBool::new(false))).unwrap();
+    let r = &out.report;
+    let truth = out.truth.unwrap();
+    eprintln!(
+        "{}",
+        ecc_hw::app::summary(&ecc_hw::app::Outcome {
+            report: r.clone(),
+            log: None,
+            truth: Some(truth)
+        })
+    );
+    assert_eq!(r.stop, StopReason::Duration, "{}", r.stop);
+    assert!(r.disable_error.is_none());
+    assert!(r.steps >= 10, "{} steps", r.steps);
+    assert!(truth.steps >= 10 && truth.outcome.is_none(), "{truth}");
+    assert!((r.steps as i64 - truth.steps as i64).abs() <= 1);
+    assert_eq!(
+        truth.enabled, [false; 3],
+        "the servos must be disabled at the end"
+    );
+    assert!(r.speed() > 0.1, "{} m/s", r.speed());
+}
+
 #[test]
 fn bad_motor_configuration_is_refused_before_anything_opens() {
     let parse = |t: &str| toml::from_str::<AppConfig>(t);

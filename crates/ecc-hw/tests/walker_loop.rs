@@ -89,3 +89,47 @@ fn walks_ten_steps_with_ten_percent_mismatch_and_stalls() {
         assert!(zmp[0] > -0.03 && zmp[1] < 0.06, "ZMP {zmp:?}");
     }
 }
+
+/// DYNAMIXEL X-series encoders (4096 counts per turn, 1.5 mrad) and a bus that delivers the
+/// torques 0–3 ticks late, at ±10 % mismatch, for 30 s each. The filtered difference of such
+/// counts ripples by ~0.1 rad/s; the VIM's heel-strike reset takes the machine's angles only (§5),
+/// so the ripple never enters the reference. (With the measured velocities in the reset, 5 of
+/// these 12 runs fell within 30 s; at 16384 counts all walked.)
+#[test]
+fn walks_thirty_seconds_on_4096_count_encoders_with_bus_delay() {
+    let lsb = core::f64::consts::TAU / 4096.0;
+    for p in [-0.10, 0.0, 0.10] {
+        for delay in 0..4 {
+            let cfg = WalkerConfig::default();
+            let x0 = CompassState::new(cfg.theta0, cfg.dtheta0);
+            let mut walker = Walker::new(cfg).unwrap();
+            let mut m = Machine::new(mismatched(p), x0);
+            // Torques commanded at tick k act from tick k + 1 + delay.
+            let mut queue = std::collections::VecDeque::from(vec![[0.0; 3]; delay + 1]);
+            let mut t = 0.0;
+            while t < 30.0 {
+                t += 1e-3;
+                let sample = m.readings_with_lsb(lsb);
+                let held = queue.pop_front().unwrap();
+                assert!(
+                    m.run(&held, 1e-3),
+                    "mismatch {p}, delay {delay}: {:?} at {t:.3} s",
+                    m.sim.ended()
+                );
+                let out = walker.tick(&sample, Fresh(0b111), 1e-3, 1e-3);
+                assert!(
+                    out.fault.is_none(),
+                    "mismatch {p}, delay {delay}: {:?} at {t:.3} s",
+                    out.fault
+                );
+                queue.push_back(out.torques.map(|t| t.get()));
+            }
+            assert!(
+                m.sim.steps() >= 35,
+                "mismatch {p}, delay {delay}: {} steps",
+                m.sim.steps()
+            );
+            assert!(walker.steps().abs_diff(m.sim.steps()) <= 1);
+        }
+    }
+}

@@ -19,12 +19,16 @@
 //! The VIM is integrated with the simulator's RK4 ([`crate::rk4`]) with the controller evaluated
 //! in every stage, exactly as `ecc-sim` integrates its plant; the controller's switching surfaces
 //! are polled once per sample ([`Controller::poll_switches`]). At each of the machine's heel
-//! strikes the VIM is reset to the machine (§5: "every post-impact condition of VIM is reset to
-//! that of the actual machine"): its state becomes the impact map (Eqs. 4–6) of the machine's
-//! measured pre-impact state. The map, not a measurement, gives the post-impact velocities
-//! because right after an impact the measured velocities are still the filter's memory of the
-//! swing (the `70/(s+70)` filter needs ~14 ms to follow the jump); the controller then starts a
-//! new step on that state, and a caller with such a filter resets it to the same velocities
+//! strikes the VIM is reset to the machine as §5 does it: "at every transition instant, the
+//! angular positions of VIM were reset to that of the actual machine". Its state becomes the
+//! impact map (Eqs. 4–6) of the machine's measured pre-impact *angles* with the VIM's own
+//! pre-impact *velocities*. Measured velocities are kept out of the reset on purpose: at the
+//! instant of impact they are the least trustworthy quantity of the loop (the `70/(s+70)`
+//! filter's lagged memory of the swing, plus the ripple of differentiated encoder counts — at
+//! 4096 counts per turn ±0.1 rad/s, which through the map would put ~0.5 J of random energy into
+//! every step of a controller that regulates only the energy *rate*), while the machine has been
+//! driven onto the VIM's velocities all step. The controller then starts a new step on that
+//! state, and a caller with such a filter resets it to the same velocities
 //! ([`ModelFollowing::reference`]).
 
 use nalgebra::{Vector2, Vector4};
@@ -171,19 +175,72 @@ impl<C: Controller> ModelFollowing<C> {
         }
     }
 
-    /// The machine's heel strike: `machine_pre` is its measured state just before the impact
-    /// (stance and swing as they were). Resets the VIM to the impact map of that state (module
-    /// docs), clears the PID integrals and starts the controller's new step. A non-finite state
-    /// changes nothing.
-    pub fn on_heel_strike(&mut self, machine_pre: &CompassState) {
-        if !machine_pre.is_finite() {
+    /// The machine's heel strike: `machine_theta` are its measured angles just before the impact
+    /// (stance and swing as they were). Resets the VIM to the impact map of those angles with the
+    /// VIM's own velocities (§5, module docs), clears the PID integrals and starts the
+    /// controller's new step. Non-finite angles change nothing.
+    pub fn on_heel_strike(&mut self, machine_theta: &Vector2<f64>) {
+        if !(machine_theta[0].is_finite() && machine_theta[1].is_finite()) {
             return;
         }
-        self.vim = heel_strike(&self.model, machine_pre).post;
+        let pre = CompassState {
+            theta: *machine_theta,
+            dtheta: self.vim.dtheta,
+        };
+        self.vim = heel_strike(&self.model, &pre).post;
         for p in &mut self.pid {
             p.reset();
         }
         self.ctrl.begin_step(&self.model, self.t, &self.vim);
         self.ctrl.poll_switches(&self.model, self.t, &self.vim);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::EccRatio;
+    use crate::params::CompassParams;
+
+    fn follower() -> ModelFollowing<EccRatio> {
+        let model = CompassModel::new(CompassParams::table1()).unwrap();
+        let g = PidGains::new(100.0, 10.0, 0.0, 1.0).unwrap();
+        let x0 = CompassState::new([-0.2, 0.2], [0.9, 0.8]);
+        ModelFollowing::new(
+            model,
+            EccRatio::new(0.34, 10.0).unwrap(),
+            [g, g],
+            0.0,
+            x0,
+            Limits::default(),
+        )
+        .unwrap()
+    }
+
+    /// The reset is the impact map of the machine's angles with the VIM's own velocities (§5),
+    /// whatever the machine's velocity estimate says; non-finite angles leave the VIM alone.
+    #[test]
+    fn heel_strike_resets_the_vim_angles_to_the_machine() {
+        let mut f = follower();
+        let machine = CompassState::new([0.19, -0.19], [0.0, 0.0]);
+        for _ in 0..300 {
+            f.update(&machine, 1e-3);
+        }
+        let vim_pre = *f.reference();
+        let expect = heel_strike(
+            f.model(),
+            &CompassState {
+                theta: machine.theta,
+                dtheta: vim_pre.dtheta,
+            },
+        )
+        .post;
+        let mut g = f.clone();
+        f.on_heel_strike(&machine.theta);
+        assert_eq!(*f.reference(), expect);
+        assert!(expect.theta[0] == machine.theta[1] && expect.theta[1] == machine.theta[0]);
+
+        g.on_heel_strike(&Vector2::new(f64::NAN, 0.1));
+        assert_eq!(*g.reference(), vim_pre);
     }
 }

@@ -487,6 +487,7 @@ impl DxlDevice {
         let c = &self.counters;
         truth.enabled = self.enabled();
         truth.channel_open = true;
+        truth.dynamixel = true;
         truth.faults = *self.faults.stats();
         truth.device = DeviceCounters {
             lines: c.packets,

@@ -68,8 +68,11 @@ pub struct Truth {
     pub device: DeviceCounters,
     /// Which motors are in motor mode.
     pub enabled: [bool; JOINTS],
-    /// Whether the CAN channel is open.
+    /// Whether the CAN channel is open (always true on a DYNAMIXEL bus).
     pub channel_open: bool,
+    /// Whether the robot speaks DYNAMIXEL Protocol 2.0 (else MIT motors over SLCAN): which
+    /// protocol's words [`Self::device`]'s counters are reported in.
+    pub dynamixel: bool,
     /// The I/O threads' counters.
     pub io: IoCounters,
     /// How many times the plant's clock slipped behind a stalled process.
@@ -106,6 +109,7 @@ impl Truth {
             device: *device.counters(),
             enabled: device.enabled(),
             channel_open: device.is_open(),
+            dynamixel: false,
             io,
             time_slips: rt.slips().0,
             faults: *device.fault_stats(),
@@ -159,21 +163,38 @@ impl fmt::Display for Truth {
             p.landings, p.bad_landings, p.max_landing_error, p.zmp_violations, p.zmp_excursions
         )?;
         let d = &self.device;
-        writeln!(
-            f,
-            "can: channel {}, {} commands ({} ignored), {} special, {} replies, {} bad lines, {} bad frames, \
-             {} unknown ids, {} refused while closed, {} timeouts",
-            if self.channel_open { "open" } else { "closed" },
-            d.commands,
-            d.ignored_commands,
-            d.special,
-            d.replies,
-            d.bad_lines,
-            d.bad_frames,
-            d.unknown_id,
-            d.closed_frames,
-            d.timeouts
-        )?;
+        if self.dynamixel {
+            writeln!(
+                f,
+                "dynamixel: {} packets, {} goal-current writes ({} ignored), {} setup, {} status packets, \
+                 {} bad packets (CRC or framing), {} error replies, {} unknown ids, {} timeouts",
+                d.lines,
+                d.commands,
+                d.ignored_commands,
+                d.special,
+                d.replies,
+                d.bad_lines,
+                d.bad_frames,
+                d.unknown_id,
+                d.timeouts
+            )?;
+        } else {
+            writeln!(
+                f,
+                "can: channel {}, {} commands ({} ignored), {} special, {} replies, {} bad lines, {} bad frames, \
+                 {} unknown ids, {} refused while closed, {} timeouts",
+                if self.channel_open { "open" } else { "closed" },
+                d.commands,
+                d.ignored_commands,
+                d.special,
+                d.replies,
+                d.bad_lines,
+                d.bad_frames,
+                d.unknown_id,
+                d.closed_frames,
+                d.timeouts
+            )?;
+        }
         let x = &self.faults;
         if x.wire_total() > 0
             || x.disconnected_at.is_some()
@@ -188,8 +209,10 @@ impl fmt::Display for Truth {
         }
         writeln!(
             f,
-            "commands: {} decoded, max |t_ff| {:.3} N m",
-            x.commands, x.max_abs_t_ff
+            "commands: {} decoded, max |{}| {:.3} N m",
+            x.commands,
+            if self.dynamixel { "torque" } else { "t_ff" },
+            x.max_abs_t_ff
         )?;
         write!(
             f,

@@ -53,6 +53,11 @@ impl Machine {
     }
 
     pub fn readings(&self) -> [JointReading; JOINTS] {
+        self.readings_with_lsb(LSB)
+    }
+
+    /// The readings of encoders with a resolution of `lsb` rad.
+    pub fn readings_with_lsb(&self, lsb: f64) -> [JointReading; JOINTS] {
         let x = self.sim.point().state();
         let (ta, tb, pa, pb) = match self.stance {
             Leg::A => (x.theta[0], x.theta[1], 0.0, self.psi_swing),
@@ -61,8 +66,7 @@ impl Machine {
         let q = joints_from_angles(ta, tb, pa, pb);
         let mut r = [JointReading::default(); JOINTS];
         for i in 0..JOINTS {
-            // The MIT protocol's 16-bit position over ±12.5 rad.
-            r[i].position = (q[i] / LSB).round() * LSB;
+            r[i].position = (q[i] / lsb).round() * lsb;
         }
         r
     }

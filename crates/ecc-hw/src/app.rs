@@ -748,7 +748,7 @@ fn slcan_corrupt<P: std::io::Read + std::io::Write>(a: &MitActuators<SlcanBus<P>
 /// Status packets the DYNAMIXEL driver rejected.
 fn dxl_corrupt<P: std::io::Read + std::io::Write>(a: &DynamixelActuators<P>) -> u64 {
     let s = a.stats();
-    s.crc_errors + s.bad_lengths
+    s.crc_errors + s.bad_lengths + s.resyncs
 }
 
 #[allow(clippy::too_many_arguments)]

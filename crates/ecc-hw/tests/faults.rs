@@ -1,6 +1,7 @@
-//! Fault injection end to end: the 1 ms loop (`runner::run_with_link` over
-//! `MitActuators<SlcanBus>`, and once `app::execute`) walks the virtual robot through a real pty
-//! while the robot injects one kind of fault ([`ecc_hw::virtual_robot::faults`]). Each test
+//! Fault injection end to end, on both buses: the 1 ms loop (`runner::run_with_link` over
+//! `MitActuators<SlcanBus>` and over `DynamixelActuators`, and once `app::execute` per bus) walks
+//! the virtual robot through a real pty while the robot injects one kind of fault
+//! ([`ecc_hw::virtual_robot::faults`]). Each test runs on each bus and
 //! checks the stop (or survival, for a fault shorter than the watchdog), that the motors end
 //! disabled, that every command the robot decoded was finite and inside the torque limit, that
 //! no tick took more than 50 ms of compute, and that the loop counted what was injected.
@@ -15,9 +16,10 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
 use ecc_core::model::compass::CompassModel;
 use ecc_hw::app::{execute, AppConfig};
+use ecc_hw::driver::dynamixel::DynamixelActuators;
 use ecc_hw::driver::mit::MitActuators;
 use ecc_hw::hwlog::{LogStats, LogThread};
-use ecc_hw::motor::ErrorKind;
+use ecc_hw::motor::{Actuators, ErrorKind};
 use ecc_hw::protocol::slcan::Bitrate;
 use ecc_hw::robot::JOINTS;
 use ecc_hw::runner::{run_with_link, LoopOptions, LoopReport, StopReason};
@@ -38,8 +40,39 @@ struct Run {
     log: Option<LogStats>,
 }
 
-/// Walks for `duration` s with `faults` as the body of `[virtual_robot.faults]`.
-fn walk(faults: &str, duration: f64, log: Option<&std::path::Path>) -> Run {
+/// The two buses of the virtual robot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Bus {
+    /// MIT-mode motors behind an SLCAN adapter.
+    Can,
+    /// X-series servos on DYNAMIXEL Protocol 2.0.
+    Dynamixel,
+}
+
+const BUSES: [Bus; 2] = [Bus::Can, Bus::Dynamixel];
+
+impl Bus {
+    /// How the driver says a motor did not answer.
+    fn no_answer(self) -> &'static str {
+        match self {
+            Bus::Can => "no reply",
+            Bus::Dynamixel => "no status packet",
+        }
+    }
+
+    /// The fault code a reading carries when the motor reports error `code`: the MIT reply's
+    /// error byte itself; on DYNAMIXEL the status packet's error byte, whose alert bit (0x80)
+    /// says the code is waiting in Hardware Error Status (70).
+    fn reported_code(self, code: u8) -> u8 {
+        match self {
+            Bus::Can => code,
+            Bus::Dynamixel => 0x80,
+        }
+    }
+}
+
+/// Walks for `duration` s over `bus` with `faults` as the body of `[virtual_robot.faults]`.
+fn walk(bus: Bus, faults: &str, duration: f64, log: Option<&std::path::Path>) -> Run {
     // Sub-tables of the fault section need its full path.
     let body: String = faults
         .lines()
@@ -52,12 +85,51 @@ fn walk(faults: &str, duration: f64, log: Option<&std::path::Path>) -> Run {
         })
         .collect::<Vec<_>>()
         .join("\n");
-    let text = format!("duration = {duration}\n[virtual_robot.faults]\n{body}\n");
+    let kind = match bus {
+        Bus::Can => "slcan",
+        Bus::Dynamixel => "dynamixel",
+    };
+    let text =
+        format!("duration = {duration}\n[virtual_robot]\nbus = \"{kind}\"\n[virtual_robot.faults]\n{body}\n");
     let cfg: AppConfig = toml::from_str(&text).unwrap();
-    let robot = VirtualRobot::spawn(cfg.virtual_robot().unwrap()).unwrap();
+    let vr = cfg.virtual_robot().unwrap();
+    let baud = vr.dynamixel.baud;
+    let robot = VirtualRobot::spawn(vr).unwrap();
     let path = robot.path().to_string_lossy().into_owned();
-    let bus = SlcanBus::open(&path, 115_200, Bitrate::M1).unwrap();
-    let mut act = MitActuators::new(bus, cfg.mit_config().unwrap()).unwrap();
+    let (report, log) = match bus {
+        Bus::Can => {
+            let port = SlcanBus::open(&path, 115_200, Bitrate::M1).unwrap();
+            let act = MitActuators::new(port, cfg.mit_config().unwrap()).unwrap();
+            // Unreadable frames: replies of a wrong length (driver), lines that do not parse (SLCAN).
+            drive(act, &cfg, duration, log, |a| {
+                a.stats().malformed + a.bus().stats().parse_errors
+            })
+        }
+        Bus::Dynamixel => {
+            let act = DynamixelActuators::open(&path, baud, cfg.dynamixel_config().unwrap()).unwrap();
+            // Unreadable packets: CRC failures and impossible lengths.
+            drive(act, &cfg, duration, log, |a| {
+                let s = a.stats();
+                s.crc_errors + s.bad_lengths + s.resyncs
+            })
+        }
+    };
+    let truth = robot.stop();
+    eprintln!(
+        "{bus:?} {}: {} ticks, {} steps, faults {:?}, compute max {:.0} us, period mean {:.0} us\n{truth}",
+        report.stop, report.ticks, report.steps, report.faults, report.compute.max_us, report.period.mean_us
+    );
+    Run { report, truth, log }
+}
+
+/// The 1 ms loop over `act` for `duration` s, logging to `log` if given.
+fn drive<A: Actuators>(
+    mut act: A,
+    cfg: &AppConfig,
+    duration: f64,
+    log: Option<&std::path::Path>,
+    mut link: impl FnMut(&A) -> u64,
+) -> (LoopReport, Option<LogStats>) {
     let mut walker = Walker::new(cfg.walker.clone()).unwrap();
     let opts = LoopOptions {
         duration: std::time::Duration::from_secs_f64(duration),
@@ -66,20 +138,12 @@ fn walk(faults: &str, duration: f64, log: Option<&std::path::Path>) -> Run {
     let model = CompassModel::new(cfg.walker.params().unwrap()).unwrap();
     let log = log.map(|p| LogThread::spawn(p, LogMeta::new("faults", "fault injection"), model).unwrap());
     let stop = AtomicBool::new(false);
-    // Unreadable frames: replies of a wrong length (driver), lines that do not parse (SLCAN).
-    let mut link =
-        |a: &MitActuators<SlcanBus<serialport::TTYPort>>| a.stats().malformed + a.bus().stats().parse_errors;
     let report = match &log {
         Some(l) => run_with_link(&mut act, &mut walker, &opts, &stop, &mut |r| l.send(r), &mut link),
         None => run_with_link(&mut act, &mut walker, &opts, &stop, &mut |_| {}, &mut link),
     };
     let log = log.map(|l| l.finish(&report).unwrap());
-    let truth = robot.stop();
-    eprintln!(
-        "{}: {} ticks, {} steps, faults {:?}, compute max {:.0} us, period mean {:.0} us\n{truth}",
-        report.stop, report.ticks, report.steps, report.faults, report.compute.max_us, report.period.mean_us
-    );
-    Run { report, truth, log }
+    (report, log)
 }
 
 /// What every run must show, whatever was injected.
@@ -118,218 +182,266 @@ fn watchdog(joint: usize) -> impl Fn(&StopReason) -> bool {
 #[test]
 fn dropped_replies_survive_below_the_watchdog_and_stop_above_it() {
     let _g = serial();
-    let r = walk("[drop]\nmotors = [0]\nat = 1.0\nduration = 0.015", 2.5, None);
-    sane(&r, false);
-    assert_eq!(r.report.stop, StopReason::Duration);
-    let dropped = r.truth.faults.dropped[0] as i64;
-    assert!((12..=18).contains(&dropped), "{dropped} replies dropped in 15 ms");
-    // The silence is one run of stale ticks as long as the drops (jitter alone makes runs of a
-    // few ticks on every joint, so totals are no measure).
-    let run = i64::from(r.report.faults.max_stale_run[0]);
-    assert!((dropped..=dropped + 2).contains(&run), "{:?}", r.report.faults);
+    for bus in BUSES {
+        let r = walk(bus, "[drop]\nmotors = [0]\nat = 1.0\nduration = 0.015", 2.5, None);
+        sane(&r, false);
+        assert_eq!(r.report.stop, StopReason::Duration);
+        let dropped = r.truth.faults.dropped[0] as i64;
+        assert!((12..=18).contains(&dropped), "{dropped} replies dropped in 15 ms");
+        // The silence is one run of stale ticks as long as the drops (jitter alone makes runs of a
+        // few ticks on every joint, so totals are no measure).
+        let run = i64::from(r.report.faults.max_stale_run[0]);
+        assert!((dropped..=dropped + 2).contains(&run), "{:?}", r.report.faults);
 
-    let r = walk("[drop]\nmotors = [0]\nat = 1.0\nduration = 0.2", 3.0, None);
-    sane(&r, false);
-    assert!(watchdog(0)(&r.report.stop), "{}", r.report.stop);
-    assert!(
-        stop_time(&r.report) < 1.1,
-        "stopped {} s into the walk",
-        stop_time(&r.report)
-    );
-    assert_eq!(r.report.faults.max_stale_run[0], 26);
-    // The drops outlast the stop, so the hip never acknowledges the disable; it obeys it.
-    let e = r.report.disable_error.as_deref().unwrap_or("");
-    assert!(e.contains("no reply") && e.contains("hip"), "{e:?}");
+        let r = walk(bus, "[drop]\nmotors = [0]\nat = 1.0\nduration = 0.2", 3.0, None);
+        sane(&r, false);
+        assert!(watchdog(0)(&r.report.stop), "{}", r.report.stop);
+        assert!(
+            stop_time(&r.report) < 1.1,
+            "stopped {} s into the walk",
+            stop_time(&r.report)
+        );
+        assert_eq!(r.report.faults.max_stale_run[0], 26);
+        // The drops outlast the stop, so the hip never acknowledges the disable; it obeys it.
+        let e = r.report.disable_error.as_deref().unwrap_or("");
+        assert!(e.contains(bus.no_answer()) && e.contains("hip"), "{e:?}");
+    }
 }
 
 #[test]
 fn corrupted_lines_are_counted_exactly_and_held_over() {
     let _g = serial();
-    let r = walk(
-        "seed = 5\n[corrupt]\nmotors = [1]\nat = 1.0\nduration = 0.015",
-        2.5,
-        None,
-    );
-    sane(&r, false);
-    assert_eq!(r.report.stop, StopReason::Duration);
-    let corrupted = r.truth.faults.corrupted[1];
-    assert!((12..=18).contains(&corrupted), "{corrupted}");
-    assert_eq!(
-        r.report.faults.corrupt_frames, corrupted,
-        "every damaged line is one parse error"
-    );
-    let run = u64::from(r.report.faults.max_stale_run[1]);
-    assert!(
-        (corrupted..=corrupted + 2).contains(&run),
-        "{:?}",
-        r.report.faults
-    );
+    for bus in BUSES {
+        let r = walk(
+            bus,
+            "seed = 5\n[corrupt]\nmotors = [1]\nat = 1.0\nduration = 0.015",
+            2.5,
+            None,
+        );
+        sane(&r, false);
+        assert_eq!(r.report.stop, StopReason::Duration);
+        let corrupted = r.truth.faults.corrupted[1];
+        assert!((12..=18).contains(&corrupted), "{corrupted}");
+        assert_eq!(
+            r.report.faults.corrupt_frames, corrupted,
+            "every damaged line is one parse error"
+        );
+        let run = u64::from(r.report.faults.max_stale_run[1]);
+        assert!(
+            (corrupted..=corrupted + 2).contains(&run),
+            "{:?}",
+            r.report.faults
+        );
 
-    let r = walk("[corrupt]\nmotors = [1]\nat = 1.0", 3.0, None);
-    sane(&r, false);
-    assert!(watchdog(1)(&r.report.stop), "{}", r.report.stop);
-    // Corruption continues through the safe stop, so count to the end of the robot's record.
-    assert!(r.report.faults.corrupt_frames >= 26);
+        let r = walk(bus, "[corrupt]\nmotors = [1]\nat = 1.0", 3.0, None);
+        sane(&r, false);
+        assert!(watchdog(1)(&r.report.stop), "{}", r.report.stop);
+        // Every one of the 26 stale ticks lost its reading to a damaged frame. MIT replies keep
+        // coming (damaged) through the safe stop, so all of them are counted; a DYNAMIXEL tick
+        // reads the answers to the previous tick's SYNC_READ, so the last two are still on the
+        // wire when the loop stops polling.
+        let counted = match bus {
+            Bus::Can => 26,
+            Bus::Dynamixel => 24,
+        };
+        assert!(r.report.faults.corrupt_frames >= counted, "{:?}", r.report.faults);
+    }
 }
 
 #[test]
 fn late_replies_survive_when_short_and_trip_the_watchdog_when_long() {
     let _g = serial();
-    let r = walk(
-        "[late]\nmotors = [2]\nat = 1.0\nduration = 0.05\ndelay_ms = 3.0",
-        2.5,
-        None,
-    );
-    sane(&r, false);
-    assert_eq!(r.report.stop, StopReason::Duration);
-    assert!((45..=55).contains(&r.truth.faults.delayed[2]));
-    // Shifting the replies by 3 ms leaves at least 3 ticks in a row without one.
-    assert!(r.report.faults.max_stale_run[2] >= 3, "{:?}", r.report.faults);
+    for bus in BUSES {
+        let r = walk(
+            bus,
+            "[late]\nmotors = [2]\nat = 1.0\nduration = 0.05\ndelay_ms = 3.0",
+            2.5,
+            None,
+        );
+        sane(&r, false);
+        assert_eq!(r.report.stop, StopReason::Duration);
+        assert!(
+            (45..=55).contains(&r.truth.faults.delayed[2]),
+            "{:?}",
+            r.truth.faults.delayed
+        );
+        // Shifting the replies by 3 ms leaves at least 3 ticks in a row without one.
+        assert!(r.report.faults.max_stale_run[2] >= 3, "{:?}", r.report.faults);
 
-    let r = walk(
-        "[late]\nmotors = [2]\nat = 1.0\nduration = 0.1\ndelay_ms = 40.0",
-        3.0,
-        None,
-    );
-    sane(&r, false);
-    assert!(watchdog(2)(&r.report.stop), "{}", r.report.stop);
+        let r = walk(
+            bus,
+            "[late]\nmotors = [2]\nat = 1.0\nduration = 0.1\ndelay_ms = 40.0",
+            3.0,
+            None,
+        );
+        sane(&r, false);
+        assert!(watchdog(2)(&r.report.stop), "{}", r.report.stop);
+    }
 }
 
 #[test]
 fn a_motor_error_stops_at_once_through_the_program() {
     let _g = serial();
-    let dir = std::env::temp_dir().join(format!("ecc-faults-error-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let text = format!(
-        "duration = 3.0\nlog = {:?}\n[virtual_robot.faults.error]\nmotors = [1]\nat = 1.0\ncode = 2\n",
-        dir.join("error.mcap")
-    );
-    let cfg: AppConfig = toml::from_str(&text).unwrap();
-    let out = execute(&cfg, Arc::new(AtomicBool::new(false))).unwrap();
-    let r = Run {
-        report: out.report,
-        truth: out.truth.unwrap(),
-        log: out.log.map(|l| l.unwrap()),
-    };
-    sane(&r, false);
-    assert_eq!(
-        r.report.stop,
-        StopReason::Fault(Fault::Motor { joint: 1, code: 2 })
-    );
-    assert!(stop_time(&r.report) < 1.05, "{}", stop_time(&r.report));
-    assert_eq!(
-        r.report.faults.motor_faults[1], 1,
-        "the first faulty reading stops the loop"
-    );
-    assert!(r.truth.faults.errors[1] >= 1);
-    assert!(r.log.unwrap().samples > 900);
-    std::fs::remove_dir_all(&dir).ok();
+    for bus in BUSES {
+        let dir = std::env::temp_dir().join(format!("ecc-faults-error-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let text = format!(
+            "duration = 3.0\nlog = {:?}\n[virtual_robot]\nbus = \"{}\"\n\
+             [virtual_robot.faults.error]\nmotors = [1]\nat = 1.0\ncode = 2\n",
+            dir.join("error.mcap"),
+            if bus == Bus::Can { "slcan" } else { "dynamixel" }
+        );
+        let cfg: AppConfig = toml::from_str(&text).unwrap();
+        let out = execute(&cfg, Arc::new(AtomicBool::new(false))).unwrap();
+        let r = Run {
+            report: out.report,
+            truth: out.truth.unwrap(),
+            log: out.log.map(|l| l.unwrap()),
+        };
+        sane(&r, false);
+        assert_eq!(
+            r.report.stop,
+            StopReason::Fault(Fault::Motor {
+                joint: 1,
+                code: bus.reported_code(2)
+            })
+        );
+        assert!(stop_time(&r.report) < 1.05, "{}", stop_time(&r.report));
+        assert_eq!(
+            r.report.faults.motor_faults[1], 1,
+            "the first faulty reading stops the loop"
+        );
+        assert!(r.truth.faults.errors[1] >= 1);
+        assert!(r.log.unwrap().samples > 900);
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }
 
 #[test]
 fn a_stuck_encoder_is_caught_by_the_plausibility_check() {
     let _g = serial();
-    let r = walk("[stuck]\nmotors = [0]\nat = 1.0", 3.0, None);
-    sane(&r, false);
-    assert!(
-        matches!(
-            r.report.stop,
-            StopReason::Fault(Fault::EncoderStuck { joint: 0, .. })
-        ),
-        "{}",
-        r.report.stop
-    );
-    assert!(stop_time(&r.report) < 1.3, "{}", stop_time(&r.report));
-    assert!(r.truth.faults.stuck[0] > 0);
+    for bus in BUSES {
+        let r = walk(bus, "[stuck]\nmotors = [0]\nat = 1.0", 3.0, None);
+        sane(&r, false);
+        assert!(
+            matches!(
+                r.report.stop,
+                StopReason::Fault(Fault::EncoderStuck { joint: 0, .. })
+            ),
+            "{}",
+            r.report.stop
+        );
+        assert!(stop_time(&r.report) < 1.3, "{}", stop_time(&r.report));
+        assert!(r.truth.faults.stuck[0] > 0);
+    }
 }
 
 #[test]
 fn an_encoder_jump_is_caught_at_the_next_reading() {
     let _g = serial();
-    let r = walk("[jump]\nmotors = [2]\nat = 1.0\noffset = 0.3", 3.0, None);
-    sane(&r, false);
-    match r.report.stop {
-        StopReason::Fault(Fault::EncoderJump { joint: 2, delta }) => assert!((delta - 0.3).abs() < 0.05),
-        ref s => panic!("{s}"),
+    for bus in BUSES {
+        let r = walk(bus, "[jump]\nmotors = [2]\nat = 1.0\noffset = 0.3", 3.0, None);
+        sane(&r, false);
+        match r.report.stop {
+            StopReason::Fault(Fault::EncoderJump { joint: 2, delta }) => assert!((delta - 0.3).abs() < 0.05),
+            ref s => panic!("{s}"),
+        }
+        assert!(stop_time(&r.report) < 1.05, "{}", stop_time(&r.report));
     }
-    assert!(stop_time(&r.report) < 1.05, "{}", stop_time(&r.report));
 }
 
 #[test]
 fn a_silent_motor_trips_the_watchdog_and_is_still_disabled() {
     let _g = serial();
-    let r = walk("[silent]\nmotors = [1]\nat = 1.0", 3.0, None);
-    sane(&r, false);
-    assert!(watchdog(1)(&r.report.stop), "{}", r.report.stop);
-    assert!(stop_time(&r.report) < 1.1, "{}", stop_time(&r.report));
-    // It never acknowledges the disable, which the report says; it obeyed it all the same.
-    let e = r.report.disable_error.as_deref().unwrap_or("");
-    assert!(e.contains("no reply") && e.contains("ankle_a"), "{e:?}");
+    for bus in BUSES {
+        let r = walk(bus, "[silent]\nmotors = [1]\nat = 1.0", 3.0, None);
+        sane(&r, false);
+        assert!(watchdog(1)(&r.report.stop), "{}", r.report.stop);
+        assert!(stop_time(&r.report) < 1.1, "{}", stop_time(&r.report));
+        // It never acknowledges the disable, which the report says; it obeyed it all the same.
+        let e = r.report.disable_error.as_deref().unwrap_or("");
+        assert!(e.contains(bus.no_answer()) && e.contains("ankle_a"), "{e:?}");
+    }
 }
 
 #[test]
 fn a_bus_disconnect_stops_the_loop_promptly() {
     let _g = serial();
-    let r = walk("disconnect_at = 1.0", 3.0, None);
-    sane(&r, true);
-    assert!(
-        matches!(
-            r.report.stop,
-            StopReason::Bus {
-                kind: ErrorKind::Disconnected,
-                ..
-            }
-        ),
-        "{}",
-        r.report.stop
-    );
-    let at = r.truth.faults.disconnected_at.unwrap();
-    assert!(
-        at >= 1.0 && stop_time(&r.report) < at + 0.05,
-        "{} vs {at}",
-        stop_time(&r.report)
-    );
-    assert!(r.report.faults.bus.disconnected >= 1);
-    assert!(r.report.disable_error.is_some(), "nothing left to disable");
+    for bus in BUSES {
+        let r = walk(bus, "disconnect_at = 1.0", 3.0, None);
+        sane(&r, true);
+        assert!(
+            matches!(
+                r.report.stop,
+                StopReason::Bus {
+                    kind: ErrorKind::Disconnected,
+                    ..
+                }
+            ),
+            "{}",
+            r.report.stop
+        );
+        let at = r.truth.faults.disconnected_at.unwrap();
+        assert!(
+            at >= 1.0 && stop_time(&r.report) < at + 0.05,
+            "{} vs {at}",
+            stop_time(&r.report)
+        );
+        assert!(r.report.faults.bus.disconnected >= 1);
+        assert!(r.report.disable_error.is_some(), "nothing left to disable");
+    }
 }
 
 /// 1 % of replies dropped, 1 % late, 1 % corrupted, on every motor, for a minute of walking.
 #[test]
 fn soak_one_percent_random_faults_for_a_minute() {
     let _g = serial();
-    let dir = std::env::temp_dir().join(format!("ecc-faults-soak-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let log = dir.join("soak.mcap");
-    let faults = "seed = 42\n[drop]\nprobability = 0.01\n[late]\nprobability = 0.01\ndelay_ms = 3.0\n\
-                  [corrupt]\nprobability = 0.01";
-    let r = walk(faults, 60.0, Some(&log));
-    sane(&r, false);
-    assert_eq!(r.report.stop, StopReason::Duration, "{}", r.report.stop);
-    assert!(r.report.steps >= 60, "{} steps", r.report.steps);
-    let t = &r.truth.faults;
-    // About 60 000 replies per motor: 600 ± 25 (sd) of each kind.
-    for (what, n) in [
-        ("dropped", t.dropped),
-        ("late", t.delayed),
-        ("corrupted", t.corrupted),
-    ] {
-        for k in n {
-            assert!((450..=750).contains(&k), "{what}: {n:?}");
+    for bus in BUSES {
+        let dir = std::env::temp_dir().join(format!("ecc-faults-soak-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let log = dir.join("soak.mcap");
+        let faults = "seed = 42\n[drop]\nprobability = 0.01\n[late]\nprobability = 0.01\ndelay_ms = 3.0\n\
+                      [corrupt]\nprobability = 0.01";
+        let r = walk(bus, faults, 60.0, Some(&log));
+        sane(&r, false);
+        assert_eq!(r.report.stop, StopReason::Duration, "{}", r.report.stop);
+        assert!(r.report.steps >= 60, "{} steps", r.report.steps);
+        let t = &r.truth.faults;
+        // About 60 000 replies per motor: 600 ± 25 (sd) of each kind.
+        for (what, n) in [
+            ("dropped", t.dropped),
+            ("late", t.delayed),
+            ("corrupted", t.corrupted),
+        ] {
+            for k in n {
+                assert!((450..=750).contains(&k), "{what}: {n:?}");
+            }
         }
-    }
-    let f = &r.report.faults;
-    assert_eq!(f.corrupt_frames, t.corrupted.iter().sum::<u64>());
-    for i in 0..JOINTS {
-        // Each drop or corruption costs the loop one reading; jitter may add stale ticks.
-        assert!(f.stale[i] + 30 >= t.dropped[i] + t.corrupted[i], "{f:?}");
-        assert!(f.max_stale_run[i] <= 25);
-    }
+        let f = &r.report.faults;
+        let corrupted = t.corrupted.iter().sum::<u64>();
+        match bus {
+            // An SLCAN line keeps its terminator: one damaged line, one parse error.
+            Bus::Can => assert_eq!(f.corrupt_frames, corrupted),
+            // A damaged DYNAMIXEL packet is one CRC error, bad length or resync, except when two
+            // damaged packets touch (one run of skipped bytes) or a length field is shortened
+            // (its packet counts twice): a few in ~1800.
+            Bus::Dynamixel => assert!(
+                f.corrupt_frames.abs_diff(corrupted) <= corrupted / 200,
+                "{} counted, {corrupted} injected",
+                f.corrupt_frames
+            ),
+        }
+        for i in 0..JOINTS {
+            // Each drop or corruption costs the loop one reading; jitter may add stale ticks.
+            assert!(f.stale[i] + 30 >= t.dropped[i] + t.corrupted[i], "{f:?}");
+            assert!(f.max_stale_run[i] <= 25);
+        }
 
-    // The log holds every fault tick: the stale bits and corrupt frames on /faults add up to the
-    // report's totals.
-    let stats = r.log.unwrap();
-    assert_eq!(stats.dropped, 0, "the log thread kept up");
-    let script = r#"
+        // The log holds every fault tick: the stale bits and corrupt frames on /faults add up to the
+        // report's totals.
+        let stats = r.log.unwrap();
+        assert_eq!(stats.dropped, 0, "the log thread kept up");
+        let script = r#"
 import sys, json
 from mcap.reader import make_reader
 stale, corrupt, n, report = [0, 0, 0], 0, 0, None
@@ -345,19 +457,20 @@ with open(sys.argv[1], "rb") as f:
             report = json.loads(message.data)
 print(json.dumps({"stale": stale, "corrupt": corrupt, "n": n, "report": report["faults"]}))
 "#;
-    let py = std::process::Command::new("python3")
-        .arg("-c")
-        .arg(script)
-        .arg(&log)
-        .output()
-        .unwrap();
-    assert!(py.status.success(), "{}", String::from_utf8_lossy(&py.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
-    for i in 0..JOINTS {
-        assert_eq!(v["stale"][i].as_u64().unwrap(), f.stale[i]);
-        assert_eq!(v["report"]["stale"][i].as_u64().unwrap(), f.stale[i]);
+        let py = std::process::Command::new("python3")
+            .arg("-c")
+            .arg(script)
+            .arg(&log)
+            .output()
+            .unwrap();
+        assert!(py.status.success(), "{}", String::from_utf8_lossy(&py.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
+        for i in 0..JOINTS {
+            assert_eq!(v["stale"][i].as_u64().unwrap(), f.stale[i]);
+            assert_eq!(v["report"]["stale"][i].as_u64().unwrap(), f.stale[i]);
+        }
+        assert_eq!(v["corrupt"].as_u64().unwrap(), f.corrupt_frames);
+        assert!(v["n"].as_u64().unwrap() > 0);
+        std::fs::remove_dir_all(&dir).ok();
     }
-    assert_eq!(v["corrupt"].as_u64().unwrap(), f.corrupt_frames);
-    assert!(v["n"].as_u64().unwrap() > 0);
-    std::fs::remove_dir_all(&dir).ok();
 }

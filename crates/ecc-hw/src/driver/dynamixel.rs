@@ -534,6 +534,8 @@ pub struct DxlStats {
     pub bad_lengths: u64,
     /// Bytes skipped between packets.
     pub garbage_bytes: u64,
+    /// Packets lost to a damaged header, and runs of noise (see `ParserStats::resyncs`).
+    pub resyncs: u64,
     /// Status packets from ids no servo has.
     pub unknown_ids: u64,
     /// Instruction packets received (an adapter that echoes the bus).
@@ -695,6 +697,7 @@ impl<P: Read + Write> DynamixelActuators<P> {
             crc_errors: p.crc_errors,
             bad_lengths: p.bad_lengths,
             garbage_bytes: p.garbage_bytes,
+            resyncs: p.resyncs,
             ..self.stats
         }
     }

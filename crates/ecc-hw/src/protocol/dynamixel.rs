@@ -731,6 +731,10 @@ pub struct ParserStats {
     pub bad_lengths: u64,
     /// Bytes skipped while looking for a header (between packets, inside dropped ones).
     pub garbage_bytes: u64,
+    /// Runs of skipped bytes that were not part of a dropped packet: a packet whose header was
+    /// damaged (it cannot be found, so its bytes are skipped up to the next header), or noise.
+    /// With `crc_errors` and `bad_lengths` this counts every packet lost on the wire once.
+    pub resyncs: u64,
 }
 
 /// A streaming packet parser over a fixed buffer of `N` bytes (packets of more than `N` bytes
@@ -748,6 +752,10 @@ pub struct PacketParser<const N: usize> {
     /// Bytes at the front that belong to the packet last handed out.
     consumed: usize,
     stats: ParserStats,
+    /// Whether the bytes skipped last were garbage (a run of them counts once), and whether
+    /// that run began where a dropped packet's header was (it is that packet's, not a new loss).
+    in_garbage: bool,
+    after_drop: bool,
 }
 
 impl<const N: usize> Default for PacketParser<N> {
@@ -768,7 +776,10 @@ impl<const N: usize> PacketParser<N> {
                 crc_errors: 0,
                 bad_lengths: 0,
                 garbage_bytes: 0,
+                resyncs: 0,
             },
+            in_garbage: false,
+            after_drop: false,
         }
     }
 
@@ -796,6 +807,7 @@ impl<const N: usize> PacketParser<N> {
     pub fn reset(&mut self) {
         self.len = 0;
         self.consumed = 0;
+        self.end_run(false);
     }
 
     /// Takes as many of `bytes` as fit; returns how many.
@@ -819,9 +831,20 @@ impl<const N: usize> PacketParser<N> {
         let n = n.min(self.len);
         self.buf.copy_within(n..self.len, 0);
         self.len -= n;
-        if garbage {
+        if garbage && n > 0 {
             self.stats.garbage_bytes += n as u64;
+            if !self.in_garbage && !self.after_drop {
+                self.stats.resyncs += 1;
+            }
+            self.in_garbage = true;
         }
+    }
+
+    /// A packet came out, or was dropped (`dropped`): the next skipped bytes start a new run,
+    /// which after a drop is the rest of the dropped packet.
+    fn end_run(&mut self, dropped: bool) {
+        self.in_garbage = false;
+        self.after_drop = dropped;
     }
 
     /// The next packet, a dropped one's error, or `None` until more bytes arrive.
@@ -845,6 +868,7 @@ impl<const N: usize> PacketParser<N> {
         let total = 7 + usize::from(length);
         if length < 3 || total > N {
             self.stats.bad_lengths += 1;
+            self.end_run(true);
             self.skip(1, true);
             return Some(Err(ParseError::BadLength { length }));
         }
@@ -856,6 +880,7 @@ impl<const N: usize> PacketParser<N> {
         if computed != received {
             let id = self.buf[4];
             self.stats.crc_errors += 1;
+            self.end_run(true);
             self.skip(1, true);
             return Some(Err(ParseError::Crc {
                 id,
@@ -867,6 +892,7 @@ impl<const N: usize> PacketParser<N> {
         let body = unstuff_in_place(&mut self.buf[7..total - 2]);
         self.consumed = total;
         self.stats.packets += 1;
+        self.end_run(false);
         let (id, instruction) = (self.buf[4], self.buf[7]);
         let params = self.buf.get(8..7 + body).unwrap_or_default();
         Some(Ok(Packet {
@@ -1164,6 +1190,41 @@ mod tests {
         assert_eq!(ok[0].2, [0xFF, 0xFF, 0xFD, 0xFF, 0xFF, 0xFD]);
         // The header never appears inside a stuffed packet body.
         assert!(p[4..].windows(4).all(|w| w != HEADER));
+    }
+
+    /// Every packet lost on the wire is counted once: a damaged header as one resync (its bytes
+    /// are skipped up to the next header), a damaged body as one CRC error (the rest of it is
+    /// that drop's, not another resync), a run of noise as one resync.
+    #[test]
+    fn every_lost_packet_counts_once() {
+        let good = |id| status(id, 0, &[1, 2, 3, 4, 5, 6, 7, 8, 9, 10]);
+        for header_byte in 1..4 {
+            let mut broken_header = good(2);
+            broken_header[header_byte] ^= 0x21;
+            let mut broken_body = good(3);
+            broken_body[10] ^= 0x04;
+            let mut stream = good(1);
+            stream.extend(&broken_header);
+            stream.extend(good(1));
+            stream.extend(&broken_body);
+            stream.extend(good(1));
+            stream.extend([0x13, 0x37, 0xFF, 0x00]);
+            stream.extend(good(1));
+            let mut p = PacketParser::<256>::new();
+            let mut ok = 0;
+            for chunk in stream.chunks(5) {
+                p.push(chunk);
+                while let Some(r) = p.next_packet() {
+                    ok += usize::from(r.is_ok());
+                }
+            }
+            let st = p.stats();
+            assert_eq!(
+                (ok, st.crc_errors, st.resyncs),
+                (4, 1, 2),
+                "header byte {header_byte}: {st:?}"
+            );
+        }
     }
 
     #[test]

@@ -42,8 +42,9 @@
 //! them on a real half-duplex bus; here the collision is counted and the new answers are
 //! scheduled from the new instruction.
 //!
-//! Faults of `[faults]` apply to the feedback packets (READ / SYNC_READ / BULK_READ answers) of
-//! a released plant, as on the MIT bus.
+//! Faults of `[faults]` apply to every status packet of a released plant — feedback (READ /
+//! SYNC_READ / BULK_READ answers) and acknowledgements alike — as on the MIT bus, where they
+//! apply to every reply: a silent servo acknowledges no Torque Enable 0 either.
 
 use core::f64::consts::TAU;
 
@@ -429,6 +430,9 @@ pub struct DxlDevice {
     bus_free: f64,
     counters: DxlCounters,
     faults: FaultInjector,
+    /// The plant's time since its release when the bytes being handled arrived (`None`: held),
+    /// the clock of the fault windows for every answer.
+    fault_time: Option<f64>,
 }
 
 impl DxlDevice {
@@ -446,6 +450,7 @@ impl DxlDevice {
             bus_free: 0.0,
             counters: DxlCounters::default(),
             faults: FaultInjector::new(&cfg.faults, Wire::Binary),
+            fault_time: None,
         }
     }
 
@@ -535,6 +540,7 @@ impl DxlDevice {
         rt: &mut RealTimePlant,
         out: &mut impl FnMut(DxlOutput),
     ) {
+        self.fault_time = released_time(rt);
         loop {
             let used = self.parser.push(input);
             input = &input[used..];
@@ -583,7 +589,8 @@ impl DxlDevice {
     }
 
     /// Sends servo `i`'s status packet after its return delay from `*at`, and moves `*at` to its
-    /// end. `feedback` packets go through the fault injector.
+    /// end. Every answer of a released plant goes through the fault injector: a silent servo
+    /// acknowledges nothing, a dropped or damaged acknowledgement is lost like feedback.
     fn answer(
         &mut self,
         i: usize,
@@ -592,7 +599,7 @@ impl DxlDevice {
         at: &mut f64,
         out: &mut impl FnMut(DxlOutput),
     ) {
-        self.send(i, error, data, at, None, out);
+        self.send(i, error, data, at, Some(self.fault_time), out);
     }
 
     fn send(

@@ -3,12 +3,13 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use ecc_core::control::Controller;
+use ecc_core::model::compass::CompassTrig;
 use ecc_sim::poincare::{fixed_point, jacobian, section_of, PoincareConfig};
 use ecc_sim::rk4::rk4_step;
 use ecc_sim::run::simulate_with_progress;
 use ecc_sim::scenario::Scenario;
 use ecc_sim::{simulate, Advance, Hybrid, SimConfig};
-use nalgebra::Vector4;
+use nalgebra::{Vector2, Vector4};
 use std::hint::black_box;
 
 fn benches(c: &mut Criterion) {
@@ -107,6 +108,28 @@ fn benches(c: &mut Criterion) {
             .unwrap()
         })
     });
+    // Not a simulator: the arithmetic no RK4 simulation of fig7 at h = 1 ms can skip (see
+    // `bare_rk4`). Its time is the floor under `no_recording` on this machine (BENCHMARKS.md).
+    let ecc_ratio = match ctrl {
+        ecc_core::control::AnyController::EccRatio(c) => c,
+        _ => unreachable!("fig7 is EccRatio"),
+    };
+    g.bench_function("arithmetic_floor", |b| {
+        b.iter(|| {
+            bare_rk4(
+                &model,
+                black_box(&x_star),
+                |t, x| ecc_ratio.compute(&model, t, x).u,
+                100,
+            )
+        })
+    });
+    // The same loop with no controller at all (fig3's passive walker on its slope, ~100 steps):
+    // what Eq. 1 alone costs in four sequential stages.
+    let fig3 = Scenario::named("fig3").unwrap();
+    g.bench_function("arithmetic_floor_passive", |b| {
+        b.iter(|| bare_rk4(&fig3.model, black_box(&fig3.x0), |_, _| Vector2::zeros(), 100))
+    });
     g.bench_function("recording_every_sample", |b| {
         let cfg = SimConfig {
             duration: 1e3,
@@ -126,6 +149,48 @@ fn benches(c: &mut Criterion) {
     c.bench_function("fixed_point_with_jacobian_fig7", |b| {
         b.iter(|| fixed_point(&model, &ctrl, &pc, black_box(&xs)).unwrap())
     });
+}
+
+/// Classical RK4 at h = 1 ms from `x0` until `strikes` heel strikes, and nothing else: every
+/// stage takes its trig from an anchor as `Hybrid` does, calls `u` and Eq. 1 (one divide); the
+/// heel strike is applied at the first step end past the guard (no isolation, no guards, no work
+/// integrals, ground reaction or records). Returns the final state.
+fn bare_rk4(
+    model: &ecc_core::model::compass::CompassModel,
+    x0: &ecc_core::state::CompassState,
+    u: impl Fn(f64, &ecc_core::state::CompassState) -> Vector2<f64>,
+    strikes: u32,
+) -> Vector4<f64> {
+    let h = 1e-3;
+    let mut x = x0.to_vector();
+    let mut anchor = (x0.theta, CompassTrig::new(&x0.theta));
+    let (mut t, mut steps) = (0.0, 0);
+    let f = |t: f64, x: &Vector4<f64>, a: &(Vector2<f64>, CompassTrig)| {
+        let st = ecc_core::state::CompassState::from_vector(x);
+        let trig = a.1.near(&a.0, &st.theta);
+        let dd = model.forward_dynamics_with(&trig, &st, &u(t, &st));
+        Vector4::new(x[2], x[3], dd[0], dd[1])
+    };
+    while steps < strikes {
+        let k1 = f(t, &x, &anchor);
+        let k2 = f(t + 0.5 * h, &(x + k1 * (0.5 * h)), &anchor);
+        let k3 = f(t + 0.5 * h, &(x + k2 * (0.5 * h)), &anchor);
+        let k4 = f(t + h, &(x + k3 * h), &anchor);
+        x += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
+        t += h;
+        let theta = Vector2::new(x[0], x[1]);
+        if (theta - anchor.0).abs().max() > 0.5 * ecc_core::math::NEAR_MAX {
+            anchor = (theta, CompassTrig::new(&theta));
+        }
+        if x[0] - x[1] > 0.0 && model.heel_strike_guard(&theta) >= 0.0 {
+            let post =
+                ecc_core::impact::heel_strike(model, &ecc_core::state::CompassState::from_vector(&x)).post;
+            x = post.to_vector();
+            anchor = (post.theta, CompassTrig::new(&post.theta));
+            steps += 1;
+        }
+    }
+    x
 }
 
 criterion_group!(sim, benches);

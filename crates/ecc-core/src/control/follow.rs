@@ -24,10 +24,13 @@
 //! impact map (Eqs. 4–6) of the machine's measured pre-impact *angles* with the VIM's own
 //! pre-impact *velocities*. Measured velocities are kept out of the reset on purpose: at the
 //! instant of impact they are the least trustworthy quantity of the loop (the `70/(s+70)`
-//! filter's lagged memory of the swing, plus the ripple of differentiated encoder counts — at
-//! 4096 counts per turn ±0.1 rad/s, which through the map would put ~0.5 J of random energy into
-//! every step of a controller that regulates only the energy *rate*), while the machine has been
-//! driven onto the VIM's velocities all step. The controller then starts a new step on that
+//! filter's lagged memory of the swing, plus the ripple of differentiated encoder counts, about
+//! ±0.1 rad/s at 4096 counts per turn), while the machine has been driven onto the VIM's
+//! velocities all step. Through the map that ripple becomes a random energy kick at every step,
+//! which ECC (it sets the energy's rate, not its level) leaves to the gait's own slow
+//! convergence to absorb: with measured velocities in
+//! the reset, 5 of 12 simulated 30 s walks on 4096-count encoders fell (ecc-hw's
+//! `walker_loop.rs`), with this reset none does. The controller then starts a new step on that
 //! state, and a caller with such a filter resets it to the same velocities
 //! ([`ModelFollowing::reference`]).
 

@@ -24,6 +24,59 @@ fn a_missing_serial_port_is_a_clear_error_and_nothing_is_enabled() {
     assert!(err.contains("no motor was enabled"), "{err}");
 }
 
+/// DYNAMIXEL: a baud rate no servo can be set to, a zero torque constant, a duplicate id and a
+/// missing port are each named, with exit status 2 and nothing enabled.
+#[test]
+fn bad_dynamixel_configuration_names_the_problem() {
+    let (code, _, err) = run(&[
+        "--bus",
+        "dynamixel",
+        "--port",
+        "/dev/ttyUSB9",
+        "--baud",
+        "400000",
+        "--no-log",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("baud rate 400000 is not one a servo can be set to"),
+        "{err}"
+    );
+    assert!(err.contains("no motor was enabled"), "{err}");
+    let (code, _, err) = run(&["--bus", "dynamixel", "--port", "/dev/ttyUSB9", "--no-log"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("/dev/ttyUSB9") && err.contains("no motor was enabled"),
+        "{err}"
+    );
+
+    let dir = std::env::temp_dir().join(format!("ecc-controller-cli-dxl-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let motors = |hip: &str| {
+        format!(
+            "[bus]\nkind = \"dynamixel\"\nport = \"/dev/ttyUSB9\"\n[[motors]]\njoint = \"hip\"\n{hip}\n\
+             [[motors]]\njoint = \"ankle_a\"\nid = 2\n[[motors]]\njoint = \"ankle_b\"\nid = 3\n"
+        )
+    };
+    for (text, needle) in [
+        (
+            motors("id = 1\ntorque_constant = 0.0"),
+            "motors.hip.torque_constant",
+        ),
+        (motors("id = 2"), "id 2 is used by another motor"),
+    ] {
+        let p = dir.join("bad.toml");
+        std::fs::write(&p, &text).unwrap();
+        let (code, _, err) = run(&["--config", p.to_str().unwrap(), "--no-log"]);
+        assert_eq!(code, 2, "{text}: {err}");
+        assert!(
+            err.contains(needle) && err.contains("no motor was enabled"),
+            "{text}: {err}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn socketcan_without_the_feature_says_how_to_get_it() {
     let (code, _, err) = run(&["--can", "can0", "--no-log"]);

@@ -68,7 +68,7 @@ use std::time::{Duration, Instant};
 
 use crate::motor::{Actuators, ErrorKind, ErrorType, Fresh, JointReading, Torque};
 use crate::protocol::dynamixel::{
-    wire_time, ErrorNumber, Instruction, PacketParser, StatusError, SyncWriteData, BROADCAST_ID,
+    wire_time, ErrorNumber, Instruction, PacketParser, StatusError, SyncWriteData, BAUD_RATES, BROADCAST_ID,
     INSTRUCTION_OVERHEAD, MAX_ID, STATUS_OVERHEAD,
 };
 use crate::transport::{Cause, IoOp, TransportError};
@@ -370,8 +370,11 @@ pub enum ConfigError {
         /// The offset given.
         offset: f64,
     },
-    /// Baud rate zero.
-    ZeroBaud,
+    /// A baud rate no DYNAMIXEL servo can be set to ([`BAUD_RATES`]).
+    UnsupportedBaud {
+        /// The rate given, bit/s.
+        baud: u32,
+    },
     /// Return delay beyond 508 µs (254 units).
     ReturnDelay {
         /// The delay given, µs.
@@ -407,7 +410,11 @@ impl fmt::Display for ConfigError {
             Self::NonFiniteOffset { servo, offset } => {
                 write!(f, "DYNAMIXEL servo `{servo}`: offset {offset} rad is not finite")
             }
-            Self::ZeroBaud => f.write_str("DYNAMIXEL bus: baud rate 0"),
+            Self::UnsupportedBaud { baud } => write!(
+                f,
+                "DYNAMIXEL bus: baud rate {baud} is not one a servo can be set to ({})",
+                BAUD_RATES.map(|b| b.to_string()).join(", ")
+            ),
             Self::ReturnDelay { us } => {
                 write!(
                     f,
@@ -1011,8 +1018,8 @@ fn validate(config: &DynamixelConfig) -> Result<Vec<Servo>, ConfigError> {
     if n > MAX_SERVOS {
         return Err(ConfigError::TooManyServos { count: n });
     }
-    if config.baud == 0 {
-        return Err(ConfigError::ZeroBaud);
+    if !BAUD_RATES.contains(&config.baud) {
+        return Err(ConfigError::UnsupportedBaud { baud: config.baud });
     }
     if config.return_delay_us > 508 {
         return Err(ConfigError::ReturnDelay {
@@ -1323,8 +1330,12 @@ mod tests {
         c.return_delay_us = 510;
         assert_eq!(validate(&c).unwrap_err(), ConfigError::ReturnDelay { us: 510 });
         c.return_delay_us = 508;
-        c.baud = 0;
-        assert_eq!(validate(&c).unwrap_err(), ConfigError::ZeroBaud);
+        for baud in [0, 400_000, 4_000_001] {
+            c.baud = baud;
+            assert_eq!(validate(&c).unwrap_err(), ConfigError::UnsupportedBaud { baud });
+        }
+        c.baud = 1_000_000;
+        assert!(validate(&c).is_ok());
         let many: Vec<u8> = (1..=33).collect();
         assert!(matches!(
             validate(&config(&many)),

@@ -903,6 +903,12 @@ impl<const N: usize> PacketParser<N> {
     }
 }
 
+/// The bus speeds a Protocol 2.0 servo can be set to, bit/s: the X series' Baud Rate(8) values
+/// 0–7 (9600 … 4.5 M) and the P series' 10.5 M. Any other rate cannot talk to a servo.
+pub const BAUD_RATES: [u32; 9] = [
+    9_600, 57_600, 115_200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 4_500_000, 10_500_000,
+];
+
 /// Bits on the wire per byte: start, 8 data, stop (8N1, as every DYNAMIXEL bus).
 pub const BITS_PER_BYTE: u32 = 10;
 

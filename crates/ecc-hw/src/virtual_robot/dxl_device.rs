@@ -53,8 +53,8 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::Deserialize;
 
 use crate::protocol::dynamixel::{
-    inst, wire_time, ErrorNumber, Instruction, PacketParser, ParseError, Status, StatusError, BROADCAST_ID,
-    MAX_ID, STATUS_OVERHEAD,
+    inst, wire_time, ErrorNumber, Instruction, PacketParser, ParseError, Status, StatusError, BAUD_RATES,
+    BROADCAST_ID, MAX_ID, STATUS_OVERHEAD,
 };
 use crate::robot::JOINTS;
 
@@ -146,8 +146,15 @@ impl DynamixelServosConfig {
                 return Err(invalid("ids", format!("id {id} is used twice")));
             }
         }
-        if self.baud == 0 {
-            return Err(invalid("baud", "must be positive".into()));
+        if !BAUD_RATES.contains(&self.baud) {
+            return Err(invalid(
+                "baud",
+                format!(
+                    "{} is not a DYNAMIXEL baud rate ({})",
+                    self.baud,
+                    BAUD_RATES.map(|b| b.to_string()).join(", ")
+                ),
+            ));
         }
         if self.return_delay_us > 508 {
             return Err(invalid(
@@ -1077,6 +1084,7 @@ mod tests {
             ("[dynamixel]\ntorque_constant = 0.0", "dynamixel.torque_constant"),
             ("[dynamixel]\nreturn_delay_us = 600", "dynamixel.return_delay_us"),
             ("[dynamixel]\ncurrent_limit = 0", "dynamixel.current_limit"),
+            ("[dynamixel]\nbaud = 400000", "dynamixel.baud"),
         ];
         for (text, field) in cases {
             let e = VirtualRobotConfig::from_toml_str(text).unwrap_err();

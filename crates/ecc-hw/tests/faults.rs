@@ -107,7 +107,7 @@ fn walk(bus: Bus, faults: &str, duration: f64, log: Option<&std::path::Path>) ->
         }
         Bus::Dynamixel => {
             let act = DynamixelActuators::open(&path, baud, cfg.dynamixel_config().unwrap()).unwrap();
-            // Unreadable packets: CRC failures and impossible lengths.
+            // Unreadable packets: CRC failures, impossible lengths and damaged headers.
             drive(act, &cfg, duration, log, |a| {
                 let s = a.stats();
                 s.crc_errors + s.bad_lengths + s.resyncs

@@ -12,6 +12,33 @@ use ecc_hw::runner::StopReason;
 /// The walking tests run one at a time: each is a real-time loop plus a real-time plant.
 static REAL_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
+/// Runs `cfg` (10 s on the in-process virtual robot), prints the summary and checks what every
+/// walk must show: the duration reached, ≥ 10 steps counted alike by the controller (from the
+/// encoders) and by the robot, the motors disabled at the end, a forward speed.
+fn walk_and_check(cfg: &AppConfig) -> ecc_hw::app::Outcome {
+    let out = execute(cfg, Arc::new(AtomicBool::new(false))).unwrap();
+    let (r, truth) = (&out.report, out.truth.unwrap());
+    eprintln!(
+        "{}",
+        ecc_hw::app::summary(&ecc_hw::app::Outcome {
+            report: r.clone(),
+            log: None,
+            truth: Some(truth)
+        })
+    );
+    assert_eq!(r.stop, StopReason::Duration, "{}", r.stop);
+    assert!(r.disable_error.is_none());
+    assert!(r.steps >= 10, "{} steps", r.steps);
+    assert!(truth.steps >= 10 && truth.outcome.is_none(), "{truth}");
+    assert!((r.steps as i64 - truth.steps as i64).abs() <= 1);
+    assert_eq!(
+        truth.enabled, [false; 3],
+        "the motors must be disabled at the end"
+    );
+    assert!(r.speed() > 0.1, "{} m/s", r.speed());
+    out
+}
+
 #[test]
 fn walks_the_virtual_robot_ten_steps_with_ten_percent_mismatch() {
     let _one_at_a_time = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -24,28 +51,8 @@ fn walks_the_virtual_robot_ten_steps_with_ten_percent_mismatch() {
         ..Default::default()
     };
     assert_eq!(cfg.virtual_robot().unwrap().mismatch, 0.10);
-    let out = execute(&cfg, Arc::new(AtomicBool::new(false))).unwrap();
+    let out = walk_and_check(&cfg);
     let r = &out.report;
-    let truth = out.truth.unwrap();
-    eprintln!(
-        "{}",
-        ecc_hw::app::summary(&ecc_hw::app::Outcome {
-            report: r.clone(),
-            log: None,
-            truth: Some(truth)
-        })
-    );
-    assert_eq!(r.stop, StopReason::Duration, "{}", r.stop);
-    assert!(r.disable_error.is_none());
-    // The controller's count (from the encoders) and the robot's own agree.
-    assert!(r.steps >= 10, "{} steps", r.steps);
-    assert!(truth.steps >= 10 && truth.outcome.is_none(), "{truth}");
-    assert!((r.steps as i64 - truth.steps as i64).abs() <= 1);
-    assert_eq!(
-        truth.enabled, [false; 3],
-        "the motors must be disabled at the end"
-    );
-    assert!(r.speed() > 0.1, "{} m/s", r.speed());
 
     let stats = out.log.unwrap().unwrap();
     assert_eq!(stats.path, log);
@@ -83,27 +90,7 @@ fn walks_the_virtual_robot_over_dynamixel() {
     let _one_at_a_time = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut cfg: AppConfig = toml::from_str("duration = 10.0\n[virtual_robot]\nbus = \"dynamixel\"").unwrap();
     cfg.no_log = true;
-    let out = execute(&cfg, Arc::new(AtomicBool::new(false))).unwrap();
-    let r = &out.report;
-    let truth = out.truth.unwrap();
-    eprintln!(
-        "{}",
-        ecc_hw::app::summary(&ecc_hw::app::Outcome {
-            report: r.clone(),
-            log: None,
-            truth: Some(truth)
-        })
-    );
-    assert_eq!(r.stop, StopReason::Duration, "{}", r.stop);
-    assert!(r.disable_error.is_none());
-    assert!(r.steps >= 10, "{} steps", r.steps);
-    assert!(truth.steps >= 10 && truth.outcome.is_none(), "{truth}");
-    assert!((r.steps as i64 - truth.steps as i64).abs() <= 1);
-    assert_eq!(
-        truth.enabled, [false; 3],
-        "the servos must be disabled at the end"
-    );
-    assert!(r.speed() > 0.1, "{} m/s", r.speed());
+    walk_and_check(&cfg);
 }
 
 #[test]

@@ -26,6 +26,7 @@ impl Controller for Held {
 
 /// The virtual robot's default foot inertia.
 pub const I_F: f64 = 5e-4;
+/// The MIT protocol's position resolution: 16 bits over ±12.5 rad.
 pub const LSB: f64 = 25.0 / 65535.0;
 
 pub struct Machine {

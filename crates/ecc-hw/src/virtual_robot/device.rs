@@ -58,32 +58,37 @@ pub const SERIAL: &[u8] = b"NVR01";
 /// Longest line the device writes: an SLCAN frame line.
 const LINE: usize = crate::protocol::slcan::MAX_FRAME_LINE;
 
-/// One line for the host, due at a wall time.
+/// Bytes for the host, due at a wall time: an SLCAN line here ([`Output`]), a DYNAMIXEL status
+/// packet in [`super::dxl_device`]. `N` bounds the message; nothing is allocated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Output {
+pub struct Timed<const N: usize> {
     /// Wall time to write it, µs since spawn (integral, so outputs order exactly).
     pub due_us: u64,
-    len: u8,
-    buf: [u8; LINE],
+    len: u16,
+    buf: [u8; N],
 }
 
-impl Output {
-    fn new(due: f64, bytes: &[u8]) -> Self {
-        let mut buf = [0; LINE];
-        let len = bytes.len().min(LINE);
+impl<const N: usize> Timed<N> {
+    /// `bytes` (cut to `N`) due at wall time `due`, s since spawn.
+    pub(super) fn new(due: f64, bytes: &[u8]) -> Self {
+        let mut buf = [0; N];
+        let len = bytes.len().min(N);
         buf[..len].copy_from_slice(&bytes[..len]);
         Self {
             due_us: (due.max(0.0) * 1e6).round() as u64,
-            len: len as u8,
+            len: len as u16,
             buf,
         }
     }
 
-    /// The bytes, terminator included.
+    /// The bytes (an SLCAN line with its terminator, a whole status packet).
     pub fn bytes(&self) -> &[u8] {
         &self.buf[..usize::from(self.len)]
     }
 }
+
+/// One line for the host, due at a wall time.
+pub type Output = Timed<LINE>;
 
 /// Counters of the traffic the device saw.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

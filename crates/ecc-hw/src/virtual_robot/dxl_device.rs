@@ -182,31 +182,7 @@ impl DynamixelServosConfig {
 }
 
 /// One status packet for the host, due at a wall time.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct DxlOutput {
-    /// Wall time to write it, µs since spawn.
-    pub due_us: u64,
-    len: u16,
-    buf: [u8; MAX_STATUS],
-}
-
-impl DxlOutput {
-    fn new(due: f64, bytes: &[u8]) -> Self {
-        let mut buf = [0; MAX_STATUS];
-        let len = bytes.len().min(MAX_STATUS);
-        buf[..len].copy_from_slice(&bytes[..len]);
-        Self {
-            due_us: (due.max(0.0) * 1e6).round() as u64,
-            len: len as u16,
-            buf,
-        }
-    }
-
-    /// The packet.
-    pub fn bytes(&self) -> &[u8] {
-        &self.buf[..usize::from(self.len)]
-    }
-}
+pub type DxlOutput = super::device::Timed<MAX_STATUS>;
 
 /// Counters of the traffic the servos saw.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

@@ -152,6 +152,18 @@ impl Fresh {
         let mask = if n >= 32 { u32::MAX } else { (1u32 << n) - 1 };
         self.0 & mask == mask
     }
+    /// Moves each driver's pending reading into `out` (slots without one keep what they hold)
+    /// and marks those joints: the end of every driver's [`Actuators::read`].
+    pub fn take(pending: &mut [Option<JointReading>], out: &mut [JointReading]) -> Self {
+        let mut fresh = Self::default();
+        for (i, (slot, p)) in out.iter_mut().zip(pending).enumerate() {
+            if let Some(reading) = p.take() {
+                *slot = reading;
+                fresh.insert(i);
+            }
+        }
+        fresh
+    }
 }
 
 /// A set of joint actuators addressed by index `0..len()`.

@@ -1214,14 +1214,7 @@ impl<P: Read + Write> Actuators for DynamixelActuators<P> {
         }
         self.write_pending()?;
         self.drain()?;
-        let mut fresh = Fresh::default();
-        for (i, (slot, pending)) in out.iter_mut().zip(&mut self.pending).enumerate() {
-            if let Some(reading) = pending.take() {
-                *slot = reading;
-                fresh.insert(i);
-            }
-        }
-        Ok(fresh)
+        Ok(Fresh::take(&mut self.pending, out))
     }
 }
 

@@ -47,7 +47,7 @@ pub struct Contact {
     pub ddtheta: Vector2<f64>,
     /// The ground reaction.
     pub reaction: GroundReaction,
-    /// ZMP along the surface from the ankle (m, `> 0` ahead), Eq. (14); `None` when `R_n <= 0`.
+    /// ZMP along the surface from the ankle (m, `> 0` ahead), Eq. 14; `None` when `R_n <= 0`.
     pub zmp: Option<f64>,
 }
 
@@ -64,12 +64,12 @@ pub fn ground_reaction(model: &CompassModel, x: &CompassState, ddtheta: &Vector2
     }
 }
 
-/// ZMP of Eq. (14): `-u1 / R_n` (m from the ankle, along the surface). `None` when `R_n <= 0`.
+/// ZMP of Eq. 14: `-u1 / R_n` (m from the ankle, along the surface). `None` when `R_n <= 0`.
 pub fn zmp(u1: f64, r_n: f64) -> Option<f64> {
     zmp_with_reaction_moment(u1, 0.0, r_n)
 }
 
-/// ZMP of Eq. (15) with the equivalent torque `u_rm` of the floor's reaction moment:
+/// ZMP of Eq. 15 with the equivalent torque `u_rm` of the floor's reaction moment:
 /// `-(u1 + u_rm) / R_n` (the printed denominator `R_rm` is `R_n`). `None` when `R_n <= 0`.
 pub fn zmp_with_reaction_moment(u1: f64, u_rm: f64, r_n: f64) -> Option<f64> {
     if r_n > 0.0 && (u1 + u_rm).is_finite() {

@@ -38,7 +38,7 @@ impl HeelStrike {
     }
 }
 
-/// `Q⁺(alpha)` of Eq. (5).
+/// `Q⁺(alpha)` of Eq. 5.
 pub fn q_plus(model: &CompassModel, alpha: f64) -> Matrix2<f64> {
     let p = model.params();
     let (m_h, m, a, b, l) = (p.m_h, p.m, p.a, p.b, p.l);
@@ -51,7 +51,7 @@ pub fn q_plus(model: &CompassModel, alpha: f64) -> Matrix2<f64> {
     )
 }
 
-/// `Q⁻(alpha)` of Eq. (5).
+/// `Q⁻(alpha)` of Eq. 5.
 pub fn q_minus(model: &CompassModel, alpha: f64) -> Matrix2<f64> {
     let p = model.params();
     let (m_h, m, a, b, l) = (p.m_h, p.m, p.a, p.b, p.l);
@@ -64,7 +64,7 @@ pub fn q_minus(model: &CompassModel, alpha: f64) -> Matrix2<f64> {
     )
 }
 
-/// Heel-strike reset map by the paper's Eq. (4): `dtheta⁺ = Q⁺(alpha)⁻¹ Q⁻(alpha) dtheta⁻`,
+/// Heel-strike reset map by the paper's Eq. 4: `dtheta⁺ = Q⁺(alpha)⁻¹ Q⁻(alpha) dtheta⁻`,
 /// `alpha = (theta1⁻ - theta2⁻)/2` (Eq. 6), then relabelling `theta⁺ = [theta2⁻, theta1⁻]`.
 ///
 /// `det Q⁺ = m b² (m_h l² + m a²) + m² b² l² sin²(2 alpha) > 0`, so this is defined for any state.

@@ -6,7 +6,7 @@
 //! code runs in the simulator (`ecc-sim`), in Python (`ecc-py`) and in the 1 ms hardware loop
 //! (`ecc-hw`), and builds for `thumbv7em-none-eabihf`.
 //!
-//! Conventions (see `SPEC.md`): `theta = [theta1 (stance), theta2 (swing)]`, each the direction
+//! Conventions (see `docs/conventions.md`): `theta = [theta1 (stance), theta2 (swing)]`, each the direction
 //! foot → hip of its leg measured from the true vertical, positive toward +x (the walking
 //! direction). The stance foot is the origin. Inputs are `tau = S u` with `u1` the ankle torque and
 //! `u2` the hip torque (Eq. 3).

@@ -36,7 +36,7 @@ impl CompassState {
         }
     }
 
-    /// Half inter-leg angle `alpha = (theta1 - theta2)/2` (Eq. 6, from angles — SPEC erratum).
+    /// Half inter-leg angle `alpha = (theta1 - theta2)/2` (Eq. 6, from angles — docs/errata.md).
     pub fn alpha(&self) -> f64 {
         0.5 * (self.theta[0] - self.theta[1])
     }

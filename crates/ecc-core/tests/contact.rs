@@ -78,7 +78,7 @@ proptest! {
         let rw = c.reaction.world;
         assert_close(c.reaction.r_t, rw[0] * co - rw[1] * s, 1e-14 * sc, "R_t");
         assert_close(c.reaction.r_n, rw[0] * s + rw[1] * co, 1e-14 * sc, "R_n");
-        // ZMP of Eq. (14).
+        // ZMP of Eq. 14.
         if c.reaction.r_n > 0.0 {
             let z = c.zmp.expect("ZMP defined when R_n > 0");
             assert_close(z, -u[0] / c.reaction.r_n, 1e-15 * z.abs().max(1e-300), "ZMP = -u1/R_n");

@@ -16,7 +16,7 @@ fn wide() -> Limits {
     Limits::new(1e12, 1e12, 1e-9).unwrap()
 }
 
-/// Power `dtheta1 u1 + (dtheta1 - dtheta2) u2`, computed here (SPEC.md, Eq. 13), and the
+/// Power `dtheta1 u1 + (dtheta1 - dtheta2) u2`, computed here (docs/conventions.md, Eq. 13), and the
 /// magnitude of its terms for round-off tolerances.
 fn power(x: &CompassState, u: &Vector2<f64>) -> (f64, f64) {
     let (d1, d2) = (x.dtheta[0], x.dtheta[1]);
@@ -41,7 +41,7 @@ proptest! {
     #![proptest_config(cfg(1024))]
 
     // -------------------------------------------------------------------------------------
-    // ECC with constant torque ratio, Eq. (28).
+    // ECC with constant torque ratio, Eq. 28.
 
     #[test]
     fn ecc_ratio_power_is_lambda(lambda in -2.0f64..2.0, mu in 0.0f64..30.0, x in state(), t in -10.0f64..10.0) {
@@ -68,7 +68,7 @@ proptest! {
     }
 
     // -------------------------------------------------------------------------------------
-    // Goswami's energy tracking, Eqs. (26)–(27).
+    // Goswami's energy tracking, Eqs. 26–27.
 
     #[test]
     fn etc_power_is_proportional_to_energy_error(
@@ -91,7 +91,7 @@ proptest! {
     }
 
     // -------------------------------------------------------------------------------------
-    // Energy feedback, Eqs. (31)–(34).
+    // Energy feedback, Eqs. 31–34.
 
     #[test]
     fn energy_feedback_power_tracks_reference(
@@ -123,7 +123,7 @@ proptest! {
     }
 
     // -------------------------------------------------------------------------------------
-    // ECC with ZMP manipulation, Eqs. (16)–(25).
+    // ECC with ZMP manipulation, Eqs. 16–25.
 
     #[test]
     fn ecc_zmp_modes(
@@ -133,7 +133,7 @@ proptest! {
         let m = table1();
         let mut c = EccZmp::new(lambda, u_plus, u_minus, psi, AnkleRule::Power).unwrap().with_limits(wide());
         c.begin_step(&m, 0.0, &x0);
-        // The initial mode follows Eq. (20) and theta1 vs psi.
+        // The initial mode follows Eq. 20 and theta1 vs psi.
         let expect = if x0.theta[0] >= psi {
             EccZmpMode::Hip
         } else if lambda - x0.dtheta[0] * u_plus > 0.0 {
@@ -157,7 +157,7 @@ proptest! {
             let surf = c.switching_surfaces(&m, 0.1, &x);
             prop_assert_eq!(surf[SURFACE_HIP], Some(x.theta[0] - psi));
             if c.mode() == EccZmpMode::AnkleNegative {
-                prop_assert_eq!(surf[SURFACE_ANKLE], Some(lambda - x.dtheta[0] * u_plus), "Eq. (19)");
+                prop_assert_eq!(surf[SURFACE_ANKLE], Some(lambda - x.dtheta[0] * u_plus), "Eq. 19");
                 c.on_switch(&m, 0.1, &x, SURFACE_ANKLE);
                 prop_assert_eq!(c.mode(), EccZmpMode::AnklePositive);
                 prop_assert_eq!(c.compute(&m, 0.1, &x).u[0], u_plus);
@@ -175,7 +175,7 @@ proptest! {
                 // u1 follows; its round-off is amplified by |w u2 / dtheta1|.
                 let amp = (ws * after.u[1] / xs.dtheta[0]).abs() + (lambda / xs.dtheta[0]).abs();
                 assert_close(after.u[0], before.u[0], 1e-12 * (amp + before.u[0].abs()), "u1 continuous at the hip switch");
-                // Eq. (25).
+                // Eq. 25.
                 assert_close(c.eta(), (lambda - xs.dtheta[0] * u_plus) / (ws * ws), 1e-12 * c.eta().abs(), "eta");
             }
         }
@@ -196,7 +196,7 @@ proptest! {
             );
         } else {
             prop_assert!(out.status.is_ok(), "{}", out.status);
-            prop_assert_eq!(out.u[1], u2, "Eq. (22)");
+            prop_assert_eq!(out.u[1], u2, "Eq. 22");
             assert_power(&x, &out.u, lambda, "hip mode: dE/dt = lambda");
         }
         // Further switches in Hip mode do nothing.
@@ -275,7 +275,7 @@ fn ecc_zmp_fig5_sequence_and_poll() {
     let after = c.compute(&m, 0.3, &x2);
     assert_close(after.u[1], before.u[1], 1e-14, "u2 continuous");
     assert_close(after.u[0], before.u[0], 1e-14, "u1 continuous");
-    assert!(c.eta() > 0.0, "Eq. (23): eta > 0 when lambda > dθ1 u⁺ and w ≠ 0");
+    assert!(c.eta() > 0.0, "Eq. 23: eta > 0 when lambda > dθ1 u⁺ and w ≠ 0");
     assert_eq!(c.poll_switches(&m, 0.3, &x2), 0);
 
     let mut c = EccZmp::fig5();
@@ -773,7 +773,7 @@ fn any_controller_dispatches_to_the_concrete_law() {
     }
 }
 
-/// A hip switch near CH3 (dθ1 ≈ dθ2) makes `eta` of Eq. (25) enormous; the later hip-mode output
+/// A hip switch near CH3 (dθ1 ≈ dθ2) makes `eta` of Eq. 25 enormous; the later hip-mode output
 /// must then be clamped *and flagged*, never silently wrong.
 #[test]
 fn hip_switch_near_ch3_is_clamped_and_flagged() {

@@ -1,5 +1,5 @@
 //! Single-support dynamics of the compass model against independent oracles:
-//! point-mass kinematics from SPEC.md, d'Alembert's principle, a purely numerical Euler–Lagrange
+//! point-mass kinematics from docs/conventions.md, d'Alembert's principle, a purely numerical Euler–Lagrange
 //! derivation from `model.kinematics`, the passivity structure (`dM/dt - 2C` skew), the power
 //! identity `dE/dt = dthetaᵀ S u`, the virtual-gravity equivalence and energy conservation in a
 //! passive swing integrated by a test-local RK4.
@@ -25,7 +25,7 @@ fn force_scale(p: &CompassParams, x: &CompassState, u: &Vector2<f64>) -> f64 {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Kinematics and energy against SPEC.md's geometry.
+// Kinematics and energy against the geometry of docs/conventions.md.
 
 proptest! {
     #![proptest_config(cfg(256))]

@@ -1,4 +1,4 @@
-//! The kneed biped (§6) against independent oracles: point-mass geometry from SPEC.md (nothing
+//! The kneed biped (§6) against independent oracles: point-mass geometry from docs/conventions.md (nothing
 //! here copies the crate's formulas), d'Alembert's principle, numerical differentiation, angular
 //! momenta of the point masses through the impacts, and a KKT solve of the locked constraint.
 //!
@@ -580,7 +580,7 @@ proptest! {
         let h = hip(&p).pos(&x.theta);
         assert_close(oracle_ang_mom(&p, &ks.post, &h, &SWING_LEG), oracle_ang_mom(&p, &x, &h, &SWING_LEG), 1e-13 * sc, "swing leg L about the hip");
         // The stance leg alone is not an invariant (the hip transmits an impulse), but the rest is.
-        // Never adds energy; Eq. (43) is the energy change of the impulse form.
+        // Never adds energy; Eq. 43 is the energy change of the impulse form.
         prop_assert!(ks.energy_change <= 1e-14 * sc, "knee strike added {:e} J", ks.energy_change);
         let imp = knee_strike_impulse(&m, &x);
         close_v(&imp.post.dtheta, &ks.post.dtheta, 1e-11 * (1.0 + x.dtheta.amax()), "dtheta⁺ (impulse form)");
@@ -589,7 +589,7 @@ proptest! {
         assert_close(imp.energy_change, eq43, 1e-11 * sc, "Eq. 43 vs the impulse form");
         assert_close(ks.energy_change, eq43, 1e-11 * sc, "Eq. 43 vs the momentum form");
         assert_close(oracle_kinetic(&p, &imp.post) - oracle_kinetic(&p, &x), eq43, 1e-11 * sc, "Eq. 43 vs point-mass K");
-        // Eq. (41) itself: M (dtheta⁺ - dtheta⁻) = -J_Iᵀ lambda_I.
+        // Eq. 41 itself: M (dtheta⁺ - dtheta⁻) = -J_Iᵀ lambda_I.
         let jump = m.mass_matrix(&x.theta) * (ks.post.dtheta - x.dtheta);
         close_v(&jump, &(-Vector3::from(J_I) * ks.impulse), 1e-11 * sc, "Eq. 41");
         // Extending into the stop (J_I dtheta > 0) gives a positive stop impulse.

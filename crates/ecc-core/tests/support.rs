@@ -1,6 +1,6 @@
 //! Shared, *independent* oracles for the `ecc-core` integration tests.
 //!
-//! Nothing here copies the crate's formulas: positions are derived from SPEC.md's geometry
+//! Nothing here copies the crate's formulas: positions are derived from the geometry of docs/conventions.md
 //! (`hip = l e1`, `stance mass = a e1`, `swing mass = hip - b e2`, `swing foot = hip - l e2`,
 //! `e(q) = (sin q, cos q)`, `y` up) and every dynamic quantity is built from point masses by
 //! Newton/d'Alembert or by numerical differentiation. `mod support;` from each test file.
@@ -47,7 +47,7 @@ pub struct Point {
     pub c: [f64; 2],
 }
 
-/// The three point masses (hip, stance-leg mass, swing-leg mass), from SPEC.md.
+/// The three point masses (hip, stance-leg mass, swing-leg mass), from docs/conventions.md.
 pub fn points(p: &CompassParams) -> [Point; 3] {
     [
         Point {
@@ -132,7 +132,7 @@ pub fn oracle_ang_mom(p: &CompassParams, x: &CompassState, o: &Vector2<f64>) -> 
 }
 
 /// Generalized torque of the inputs: the power `u1 dtheta1 + u2 (dtheta1 - dtheta2)` must equal
-/// `tau . dtheta` for every `dtheta`, i.e. `tau = [u1 + u2, -u2]` (derived from SPEC.md's power).
+/// `tau . dtheta` for every `dtheta`, i.e. `tau = [u1 + u2, -u2]` (derived from the power of docs/conventions.md).
 pub fn tau_of(u: &Vector2<f64>) -> Vector2<f64> {
     Vector2::new(u[0] + u[1], -u[1])
 }

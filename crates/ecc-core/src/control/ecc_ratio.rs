@@ -1,12 +1,12 @@
-//! Energy Constraint Control with a constant torque ratio (Eq. 28): `dE/dt = lambda` (Eq. 11)
-//! solved with `u1 = mu u2`.
+//! Energy Constraint Control with a constant torque ratio (Eq. 28): `dE/dt = lambda` (Eq. 11),
+//! i.e. the output `H(tau) = dthetaᵀ tau - lambda` of Eq. 12 held at zero, solved with `u1 = mu u2`.
 
 use super::{check_state, torque_ratio_solution, ControlOutput, Controller, Limits};
 use crate::error::{check_finite, check_non_negative, ParamError};
 use crate::model::compass::CompassModel;
 use crate::state::CompassState;
 
-/// ECC, Eq. (28): `S u = lambda / ((mu + 1) dtheta1 - dtheta2) [mu + 1, -1]`.
+/// ECC, Eq. 28: `S u = lambda / ((mu + 1) dtheta1 - dtheta2) [mu + 1, -1]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EccRatio {
     lambda: f64,

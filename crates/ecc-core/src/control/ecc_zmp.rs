@@ -14,7 +14,7 @@
 //!   reset at the switch so that `u2`, hence `u1`, is continuous (Eqs. 24–25).
 //!
 //! If `theta1 = psi` comes while still in `AnkleNegative`, the hip switch uses the `u1` in force
-//! (`u⁻`) in Eq. (25) instead of `u⁺`, which keeps `u2` continuous as Eq. (24) intends.
+//! (`u⁻`) in Eq. 25 instead of `u⁺`, which keeps `u2` continuous as Eq. 24 intends.
 
 use super::{check_state, ControlOutput, Controller, Limits, Status, Surfaces};
 use crate::error::{check_finite, check_positive, ParamError, ParamErrorKind};
@@ -25,12 +25,12 @@ use nalgebra::Vector2;
 /// When the ankle torque switches from `u⁻` to `u⁺`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum AnkleRule {
-    /// Eq. (16): `u⁻` while the virtual time `s <= T` (s).
+    /// Eq. 16: `u⁻` while the virtual time `s <= T` (s).
     VirtualTime {
         /// `T`, s.
         t_switch: f64,
     },
-    /// Eq. (20): `u⁻` while `lambda <= dtheta1 u⁺` — the switch at Eq. (19) keeps `u2 > 0`.
+    /// Eq. 20: `u⁻` while `lambda <= dtheta1 u⁺` — the switch at Eq. 19 keeps `u2 > 0`.
     Power,
 }
 
@@ -154,12 +154,12 @@ impl EccZmp {
     fn ankle_surface(&self, t: f64, x: &CompassState) -> f64 {
         match self.rule {
             AnkleRule::VirtualTime { t_switch } => (t - self.t_step) - t_switch,
-            AnkleRule::Power => self.lambda - x.dtheta[0] * self.u_plus, // Eq. (19)
+            AnkleRule::Power => self.lambda - x.dtheta[0] * self.u_plus, // Eq. 19
         }
     }
 
     fn switch_to_hip(&mut self, x: &CompassState) {
-        // Eq. (25), with the u1 in force (u⁺ in the paper's sequence).
+        // Eq. 25, with the u1 in force (u⁺ in the paper's sequence).
         let mut status = Status::OK;
         let w = x.dtheta[0] - x.dtheta[1];
         let d = self.limits.denominator(w, &mut status);
@@ -175,7 +175,7 @@ impl Controller for EccZmp {
         self.eta = 0.0;
         self.mode = EccZmpMode::AnkleNegative;
         if x.is_finite() && self.ankle_surface(t, x) > 0.0 {
-            // Eq. (20): lambda > dtheta1 u⁺ already, so u⁻ is never applied this step.
+            // Eq. 20: lambda > dtheta1 u⁺ already, so u⁻ is never applied this step.
             self.mode = EccZmpMode::AnklePositive;
         }
         if x.is_finite() && x.theta[0] >= self.psi {
@@ -193,12 +193,12 @@ impl Controller for EccZmp {
         let u = match self.mode {
             EccZmpMode::AnkleNegative | EccZmpMode::AnklePositive => {
                 let u1 = self.ankle_u1();
-                let u2 = (self.lambda - x.dtheta[0] * u1) / self.limits.denominator(w, &mut status); // Eq. (17)
+                let u2 = (self.lambda - x.dtheta[0] * u1) / self.limits.denominator(w, &mut status); // Eq. 17
                 Vector2::new(u1, u2)
             }
             EccZmpMode::Hip => {
-                let u2 = self.eta * w; // Eq. (22)
-                let u1 = (self.lambda - w * u2) / self.limits.denominator(x.dtheta[0], &mut status); // Eq. (21)
+                let u2 = self.eta * w; // Eq. 22
+                let u1 = (self.lambda - w * u2) / self.limits.denominator(x.dtheta[0], &mut status); // Eq. 21
                 Vector2::new(u1, u2)
             }
         };

@@ -8,7 +8,7 @@ use crate::error::{check_finite, check_non_negative, ParamError};
 use crate::model::compass::CompassModel;
 use crate::state::CompassState;
 
-/// Energy feedback, Eq. (34).
+/// Energy feedback, Eq. 34.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EnergyFeedback {
     lambda: f64,
@@ -69,7 +69,7 @@ impl Controller for EnergyFeedback {
         if let Err(out) = check_state(x, t) {
             return out;
         }
-        let power = self.lambda - self.zeta * (model.energy(x) - self.reference_energy(t)); // Eq. (31)
+        let power = self.lambda - self.zeta * (model.energy(x) - self.reference_energy(t)); // Eq. 31
         torque_ratio_solution(power, self.mu, &x.dtheta, &self.limits)
     }
 }

@@ -6,7 +6,7 @@ use crate::error::{check_finite, check_non_negative, check_positive, ParamError}
 use crate::model::compass::CompassModel;
 use crate::state::CompassState;
 
-/// Energy tracking control, Eq. (27).
+/// Energy tracking control, Eq. 27.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EnergyTracking {
     lambda_etc: f64,
@@ -54,7 +54,7 @@ impl Controller for EnergyTracking {
         if let Err(out) = check_state(x, t) {
             return out;
         }
-        let power = -self.lambda_etc * (model.energy(x) - self.e_star); // Eq. (26)
+        let power = -self.lambda_etc * (model.energy(x) - self.e_star); // Eq. 26
         torque_ratio_solution(power, self.mu, &x.dtheta, &self.limits)
     }
 }

@@ -56,7 +56,7 @@ impl Status {
     /// Exact output.
     pub const OK: Status = Status(0);
     /// A denominator of the law was below [`Limits::denom_min`] and was clamped to it
-    /// (keeping its sign): the power constraint no longer holds exactly.
+    /// (keeping its sign): the power constraint no longer holds exactly (`H(tau) ≠ 0`, Eq. 12).
     pub const DENOMINATOR_SATURATED: Status = Status(1);
     /// A torque exceeded [`Limits::u_max`] and was clamped.
     pub const TORQUE_LIMITED: Status = Status(2);
@@ -278,7 +278,8 @@ pub trait Controller {
     }
 }
 
-/// The constant-torque-ratio solution `u1 = mu u2` of `dthetaᵀ S u = power` (Eqs. 27, 28, 34):
+/// The constant-torque-ratio solution `u1 = mu u2` of `dthetaᵀ S u = power` — for ECC the output
+/// `H(tau)` of Eq. 12 held at zero — (Eqs. 27, 28, 34):
 /// `S u = power / ((mu + 1) dtheta1 - dtheta2) [mu + 1, -1]`, i.e. `u2 = power / D`, `u1 = mu u2`.
 #[inline]
 pub fn torque_ratio_solution(power: f64, mu: f64, dtheta: &Vector2<f64>, limits: &Limits) -> ControlOutput {

@@ -5,7 +5,7 @@
 //! - knee strike: [`knee_strike`] conserves the momenta of the locked coordinates,
 //!   `Tᵀ M dtheta⁺ = Tᵀ M dtheta⁻` with `T = [[1, 0], [0, 1], [0, 1]]` (`T` spans the velocities the
 //!   lock allows, `J_I T = 0`, so `Tᵀ` removes the impulse of Eq. 41), and sets `dtheta3⁺ = dtheta2⁺`
-//!   exactly; [`knee_strike_impulse`] solves Eq. (41) for the impulse `lambda_I` itself;
+//!   exactly; [`knee_strike_impulse`] solves Eq. 41 for the impulse `lambda_I` itself;
 //! - heel strike: [`heel_strike`] is the 2-link compass impact `Q⁺(alpha) dtheta⁺ = Q⁻(alpha)
 //!   dtheta⁻` with the locked legs' inertia `I` (derived below); [`heel_strike_impulse`] is a
 //!   floating-base impulse balance on the five point masses with the knee held by its own impulse.
@@ -21,7 +21,7 @@ use nalgebra::{Matrix2, SMatrix, SVector, Vector2, Vector3};
 pub struct KneeStrike {
     /// State just after: angles unchanged, `dtheta2⁺ = dtheta3⁺`.
     pub post: KneedState,
-    /// The impulse `lambda_I` of Eq. (41), `M (dtheta⁺ - dtheta⁻) = -J_Iᵀ lambda_I`, N·m·s: the
+    /// The impulse `lambda_I` of Eq. 41, `M (dtheta⁺ - dtheta⁻) = -J_Iᵀ lambda_I`, N·m·s: the
     /// angular impulse of the stop on the shank (`> 0` when the knee was extending into the stop).
     pub impulse: f64,
     /// Kinetic-energy change `K⁺ - K⁻` (J, `<= 0`): the mechanical-energy change, since the
@@ -54,7 +54,7 @@ pub fn knee_strike(model: &KneedModel, pre: &KneedState) -> KneeStrike {
         theta: pre.theta,
         dtheta: Vector3::new(w1, w2, w2),
     };
-    // Row 2 of Eq. (41): (M (dtheta⁻ - dtheta⁺))_2 = J_I[1] lambda_I.
+    // Row 2 of Eq. 41: (M (dtheta⁻ - dtheta⁺))_2 = J_I[1] lambda_I.
     let impulse = (m * (pre.dtheta - post.dtheta))[1];
     KneeStrike {
         post,
@@ -63,7 +63,7 @@ pub fn knee_strike(model: &KneedModel, pre: &KneedState) -> KneeStrike {
     }
 }
 
-/// Knee strike by the impulse form of Eq. (41): `lambda_I = (J_I M⁻¹ J_Iᵀ)⁻¹ J_I dtheta⁻`,
+/// Knee strike by the impulse form of Eq. 41: `lambda_I = (J_I M⁻¹ J_Iᵀ)⁻¹ J_I dtheta⁻`,
 /// `dtheta⁺ = dtheta⁻ - M⁻¹ J_Iᵀ lambda_I` (the oracle for [`knee_strike`]).
 pub fn knee_strike_impulse(model: &KneedModel, pre: &KneedState) -> KneeStrike {
     let m = model.mass_matrix(&pre.theta);
@@ -80,7 +80,7 @@ pub fn knee_strike_impulse(model: &KneedModel, pre: &KneedState) -> KneeStrike {
     }
 }
 
-/// The energy dissipated by a knee strike, Eq. (43) (its `ΔE_ls` is `ΔE_ks`, SPEC erratum):
+/// The energy dissipated by a knee strike, Eq. 43 (its `ΔE_ls` is `ΔE_ks`, docs/errata.md):
 /// `ΔE_ks = -(dtheta2⁻ - dtheta3⁻)² / (2 J_I M⁻¹ J_Iᵀ) <= 0`, J. Zero exactly when
 /// `dtheta2⁻ = dtheta3⁻`: the condition of the lossless active lock.
 pub fn knee_strike_energy_change(model: &KneedModel, pre: &KneedState) -> f64 {
@@ -117,7 +117,7 @@ impl KneedHeelStrike {
 /// angular momentum of the whole walker about the new stance foot (`1ᵀ M(theta⁺)`, a rigid rotation
 /// of all absolute angles) and of the new swing leg about the hip (row 2 of `M(theta⁺)`):
 /// `[[I + m1 a1² + (mH + m1) l1² - m1 l1 b1 c, I + m1 b1² - m1 l1 b1 c], [-m1 l1 b1 c, I + m1 b1²]]`
-/// with `c = cos(2 alpha)`. With `I = 0` this is the printed Eq. (5).
+/// with `c = cos(2 alpha)`. With `I = 0` this is the printed Eq. 5.
 pub fn q_plus(model: &KneedModel, alpha: f64) -> Matrix2<f64> {
     let (mh, m1, a1, b1, l1, i) = consts(model);
     let c = cos(2.0 * alpha);
@@ -134,7 +134,7 @@ pub fn q_plus(model: &KneedModel, alpha: f64) -> Matrix2<f64> {
 /// `L = I omega + m1 (r_c - p) × v_c` per rigid leg: the trailing leg about the hip gives
 /// `(I - m1 a1 b1) dtheta1⁻`; about the new stance foot the hip gives `mH l1² c dtheta1⁻`, the
 /// old stance leg `(I + m1 a1 (l1 c - b1)) dtheta1⁻`, the old swing leg
-/// `I dtheta2⁻ + m1 a1 (l1 c dtheta1⁻ - b1 dtheta2⁻)`. With `I = 0` this is the printed Eq. (5).
+/// `I dtheta2⁻ + m1 a1 (l1 c dtheta1⁻ - b1 dtheta2⁻)`. With `I = 0` this is the printed Eq. 5.
 pub fn q_minus(model: &KneedModel, alpha: f64) -> Matrix2<f64> {
     let (mh, m1, a1, b1, l1, i) = consts(model);
     let c = cos(2.0 * alpha);

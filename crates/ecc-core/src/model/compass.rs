@@ -4,7 +4,7 @@
 //! Continuous state: [`CompassState`]. Outputs: the energies, kinematics and momenta below.
 //! Assumptions: planar, point masses, massless flat stance foot that neither slips nor lifts
 //! (check with [`crate::contact`]), gravity along the true vertical; on a slope only the
-//! heel-strike surface moves (`theta1 + theta2 = 2 phi`), so Eq. (1) is the same on any slope.
+//! heel-strike surface moves (`theta1 + theta2 = 2 phi`), so Eq. 1 is the same on any slope.
 
 use crate::contact::GroundReaction;
 use crate::error::ParamError;
@@ -13,7 +13,7 @@ use crate::params::CompassParams;
 use crate::state::CompassState;
 use nalgebra::{Matrix2, Vector2};
 
-/// The input matrix `S` of Eq. (3): `tau = S u`.
+/// The input matrix `S` of Eq. 3: `tau = S u`.
 pub const S: Matrix2<f64> = Matrix2::new(1.0, 1.0, 0.0, -1.0);
 
 /// A validated compass model with its derived constants. Cheap to copy; share it freely.
@@ -52,7 +52,7 @@ pub struct CompassKinematics {
 }
 
 /// Sines and cosines of one configuration `theta`, computed once and shared by every term of one
-/// evaluation: `M`, `C` and `g` of Eq. (2), the kinematics and the ground reaction. Two `sincos`
+/// evaluation: `M`, `C` and `g` of Eq. 2, the kinematics and the ground reaction. Two `sincos`
 /// calls replace the four transcendental calls of [`CompassModel::forward_dynamics`] plus the six
 /// of [`crate::contact::ground_reaction`]; the angle-difference terms come from the identities
 /// `sin(theta1 - theta2) = s1 c2 - c1 s2` and `cos(theta1 - theta2) = c1 c2 + s1 s2`, which are as
@@ -113,7 +113,7 @@ impl CompassTrig {
     }
 }
 
-/// One fused evaluation of Eq. (1) ([`CompassModel::dynamics`]): the trig it used and the
+/// One fused evaluation of Eq. 1 ([`CompassModel::dynamics`]): the trig it used and the
 /// accelerations.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Dynamics {
@@ -242,7 +242,7 @@ impl CompassModel {
     }
 
     /// Potential energy with zero at the stance-foot height, `P = g (K cos theta1 - m b cos
-    /// theta2)`, J (SPEC.md; Eq. 9's `P`).
+    /// theta2)`, J (docs/conventions.md, "Energy"; Eq. 9's `P`).
     pub fn potential_energy(&self, theta: &Vector2<f64>) -> f64 {
         self.p.g * (self.k * cos(theta[0]) - self.mb * cos(theta[1]))
     }
@@ -252,14 +252,14 @@ impl CompassModel {
         self.kinetic_energy(x) + self.potential_energy(&x.theta)
     }
 
-    /// Virtual potential energy of Eq. (8), J: the potential in slope-normal angles under the
+    /// Virtual potential energy of Eq. 8, J: the potential in slope-normal angles under the
     /// gravity `g cos(phi)`, with `phi` the model's slope.
     pub fn virtual_potential_energy(&self, theta: &Vector2<f64>) -> f64 {
         let phi = self.p.phi;
         self.p.g * cos(phi) * (self.k * cos(theta[0] - phi) - self.mb * cos(theta[1] - phi))
     }
 
-    /// Virtual total energy `E_phi` of Eq. (7), J. On a slope it rises during a passive swing
+    /// Virtual total energy `E_phi` of Eq. 7, J. On a slope it rises during a passive swing
     /// (CH1) and drops at each heel strike.
     pub fn virtual_energy(&self, x: &CompassState) -> f64 {
         self.kinetic_energy(x) + self.virtual_potential_energy(&x.theta)
@@ -282,7 +282,7 @@ impl CompassModel {
     /// The virtual-gravity equivalent torques of a slope `phi` for a walker on level ground under
     /// this model's gravity `g`: the horizontal component `g tan(phi)`, which with `g` makes a
     /// field of `g / cos(phi)` tilted by `phi` — the slope walker exactly (Asano & Yamakita 2001).
-    /// With `g` set to `g₀ cos(phi)` this is SPEC.md's `g₀ sin(phi)` form.
+    /// With `g` set to `g₀ cos(phi)` this is the `g₀ sin(phi)` form of docs/conventions.md.
     pub fn virtual_gravity_torques(&self, theta: &Vector2<f64>, phi: f64) -> Vector2<f64> {
         self.horizontal_gravity_torques(theta, self.p.g * tan(phi))
     }
@@ -355,7 +355,7 @@ impl CompassModel {
     /// The heel-strike guard `theta1 + theta2 - 2 phi` (rad): zero exactly when the swing foot is
     /// on the surface or the legs coincide. A heel strike is its zero crossing **rising** while the
     /// legs have crossed (`theta1 - theta2 > 0`); the same crossing before the legs cross is the
-    /// mid-stance scuff and is not an impact (SPEC.md). See [`Self::is_heel_strike`].
+    /// mid-stance scuff and is not an impact (docs/conventions.md, "Heel strike"). See [`Self::is_heel_strike`].
     pub fn heel_strike_guard(&self, theta: &Vector2<f64>) -> f64 {
         theta[0] + theta[1] - 2.0 * self.p.phi
     }
@@ -395,7 +395,7 @@ impl CompassModel {
     }
 
     /// [`Self::forward_dynamics`] (Eq. 1) from the trig of `x.theta`: the same closed-form 2×2
-    /// solve with `M`, `C dtheta` and `g` of Eq. (2) written out, and one divide (`1 / det M`)
+    /// solve with `M`, `C dtheta` and `g` of Eq. 2 written out, and one divide (`1 / det M`)
     /// instead of two.
     #[inline]
     pub fn forward_dynamics_with(
@@ -406,13 +406,13 @@ impl CompassModel {
     ) -> Vector2<f64> {
         let (w1, w2) = (x.dtheta[0], x.dtheta[1]);
         let g = self.p.g;
-        // Eq. (2): M12 = M21 = -m b l cos(theta1 - theta2); C dtheta = m b l sin(theta1 - theta2)
+        // Eq. 2: M12 = M21 = -m b l cos(theta1 - theta2); C dtheta = m b l sin(theta1 - theta2)
         // [-dtheta2², dtheta1²]; g(theta) = [-K g sin(theta1), m b g sin(theta2)].
         let m12 = -self.mbl * tr.c12;
         let s = self.mbl * tr.s12;
         let bias1 = -s * w2 * w2 + -self.k * g * tr.s1;
         let bias2 = s * w1 * w1 + self.mb * g * tr.s2;
-        // Eq. (1) with S u = [u1 + u2, -u2] (Eq. 3). `1 / det M` depends on the angles only, so it
+        // Eq. 1 with S u = [u1 + u2, -u2] (Eq. 3). `1 / det M` depends on the angles only, so it
         // is ready before the inputs are: the divide is off the stage's critical path.
         let r1 = (u[0] + u[1]) - bias1;
         let r2 = -u[1] - bias2;
@@ -490,7 +490,7 @@ mod tests {
 
     #[test]
     fn printed_matrices() {
-        // Eq. (2) entries at a generic state, by hand from the Table 1 values.
+        // Eq. 2 entries at a generic state, by hand from the Table 1 values.
         let m = model();
         let th = Vector2::new(0.2, -0.3);
         let mm = m.mass_matrix(&th);

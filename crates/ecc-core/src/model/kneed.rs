@@ -5,7 +5,7 @@
 //! Outputs: the energies, kinematics (hip, knees, feet, CoM and its `X_g`), momenta and the ground
 //! reaction below.
 //!
-//! Conventions (SPEC.md, "Kneed biped"): absolute angles from the true vertical, positive toward
+//! Conventions (docs/conventions.md, "Kneed biped"): absolute angles from the true vertical, positive toward
 //! +x (the walking direction); `theta1` is the stance leg (rigid, its knee locked), `theta2` the
 //! swing thigh (knee → hip direction), `theta3` the swing shank (foot → knee direction). Stance foot
 //! at the origin, `y` up, `e(q) = (sin q, cos q)`:
@@ -31,10 +31,10 @@ use crate::math::{cos, sin, sin_cos};
 use crate::params::{ParamSpec, MAX_SLOPE};
 use nalgebra::{Matrix3, Matrix3x2, SVector, Vector2, Vector3};
 
-/// The input matrix `S` of Eq. (39): `tau = S u`, the knee is passive.
+/// The input matrix `S` of Eq. 39: `tau = S u`, the knee is passive.
 pub const S: Matrix3x2<f64> = Matrix3x2::new(1.0, 1.0, 0.0, -1.0, 0.0, 0.0);
 
-/// The knee constraint row `J_I = [0, 1, -1]` of Eq. (41) (a row vector: SPEC erratum):
+/// The knee constraint row `J_I = [0, 1, -1]` of Eq. 41 (a row vector: docs/errata.md):
 /// `J_I dtheta = dtheta2 - dtheta3 = -(knee flexion rate)`.
 pub const J_I: [f64; 3] = [0.0, 1.0, -1.0];
 
@@ -520,7 +520,7 @@ impl KneedModel {
         self.p.m_h + 2.0 * self.m1
     }
 
-    /// Inertia matrix `M(theta)` of Eq. (39), kg·m². Symmetric positive definite:
+    /// Inertia matrix `M(theta)` of Eq. 39, kg·m². Symmetric positive definite:
     /// `M11 = I + m1 a1² + (mH + m1) l1²`, `M12 = -(m2 b2 + m3 l2) l1 cos(theta1 - theta2)`,
     /// `M13 = -m3 b3 l1 cos(theta1 - theta3)`, `M22 = m2 b2² + m3 l2²`,
     /// `M23 = m3 l2 b3 cos(theta2 - theta3)`, `M33 = m3 b3²` (from `½ Σ m |v|²` with the point
@@ -541,7 +541,7 @@ impl KneedModel {
         )
     }
 
-    /// Coriolis/centrifugal matrix `C(theta, dtheta)` of Eq. (39), from the Christoffel symbols.
+    /// Coriolis/centrifugal matrix `C(theta, dtheta)` of Eq. 39, from the Christoffel symbols.
     /// Every off-diagonal `M_ij` depends on `theta_i - theta_j` only and the diagonal is constant,
     /// so `C_ij = (∂M_ij/∂theta_j) dtheta_j` and `C_ii = 0`; `dM/dt - 2C` is skew-symmetric.
     pub fn coriolis(&self, theta: &Vector3<f64>, dtheta: &Vector3<f64>) -> Matrix3<f64> {

@@ -65,7 +65,7 @@ use crate::hybrid::SimConfig;
 use crate::log::schema::{
     line_type, FgColor, FgEntity, FgLine, FgPose, FgSceneUpdate, FgSphere, FgTime, FgVec3, Topic,
 };
-use crate::log::{write_atomically, LogError, LogMeta, LogOptions, McapLogger, WORLD_FRAME};
+use crate::log::{write_log, LogError, LogMeta, LogOptions, WORLD_FRAME};
 use crate::poincare::{spectrum, FixedPoint, PoincareConfig, Return, SectionPoint};
 use crate::record::{FallReason, SimErrorKind};
 use crate::rk4::rk4_step_with_k1;
@@ -1120,6 +1120,21 @@ pub fn simulate<C: KneedController>(
     ctrl: C,
     x0: &KneedState,
 ) -> Result<KneedSimResult, ParamError> {
+    simulate_interruptible(model, cfg, ctrl, x0, &mut || false).map(|r| r.unwrap_or_else(|| unreachable!()))
+}
+
+/// [`simulate`] asking `interrupted` every [`crate::run::PROGRESS_EVERY`] grid steps;
+/// `Ok(None)` when it said yes.
+///
+/// # Errors
+/// [`ParamError`] for an invalid configuration or initial state.
+pub fn simulate_interruptible<C: KneedController>(
+    model: &KneedModel,
+    cfg: &SimConfig,
+    ctrl: C,
+    x0: &KneedState,
+    interrupted: &mut dyn FnMut() -> bool,
+) -> Result<Option<KneedSimResult>, ParamError> {
     let mut sim = KneedHybrid::new(*model, *cfg, ctrl, 0.0, *x0)?;
     let n_grid = (cfg.duration / cfg.h).ceil() as usize;
     // Four transitions per step, steps of ~0.3 s at least.
@@ -1150,6 +1165,9 @@ pub fn simulate<C: KneedController>(
         match sim.advance() {
             KneedAdvance::Grid => {
                 n += 1;
+                if n & (crate::run::PROGRESS_EVERY - 1) == 0 && interrupted() {
+                    return Ok(None);
+                }
                 acc.add(sim.point(), sim.phase());
                 // `is_multiple_of` needs Rust 1.87; the workspace supports 1.85.
                 #[allow(clippy::manual_is_multiple_of)]
@@ -1215,7 +1233,7 @@ pub fn simulate<C: KneedController>(
             }
         }
     };
-    Ok(KneedSimResult {
+    Ok(Some(KneedSimResult {
         series,
         events,
         steps,
@@ -1224,7 +1242,7 @@ pub fn simulate<C: KneedController>(
         x_final: sim.point().x,
         phase_final: sim.phase(),
         rk4_steps: sim.rk4_steps(),
-    })
+    }))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1832,8 +1850,8 @@ pub fn write_mcap(path: &Path, sc: &KneedScenario, r: &KneedSimResult) -> Result
     .with_param("outcome", r.outcome);
     let opts = LogOptions::default();
     let scene_every = opts.scene_every.max(1) as usize;
-    write_atomically(path, |w| {
-        let mut log = McapLogger::with_options(w, &meta, None, opts)?;
+    let out = crate::output::OutputPath::check(path)?;
+    write_log(&out, &meta, None, opts, |log| {
         log.register_json(WALKER_TOPIC, Topic::Walker.schema_name(), &Topic::Walker.schema())?;
         let ts = &r.series;
         let (mut ei, mut si) = (0, 0);
@@ -1923,7 +1941,6 @@ pub fn write_mcap(path: &Path, sc: &KneedScenario, r: &KneedSimResult) -> Result
             "phase_final": r.phase_final.number(),
             "rk4_steps": r.rk4_steps,
         });
-        log.log_json("/kneed/outcome", r.t_final, &v)?;
-        log.finish()
+        log.log_json("/kneed/outcome", r.t_final, &v)
     })
 }

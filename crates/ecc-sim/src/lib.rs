@@ -9,6 +9,7 @@ pub mod event;
 pub mod hybrid;
 pub mod kneed;
 pub mod log;
+pub mod output;
 pub mod poincare;
 pub mod record;
 pub use ecc_core::rk4;

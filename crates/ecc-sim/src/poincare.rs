@@ -55,6 +55,8 @@ pub enum MapError {
     },
     /// Bad settings.
     Param(ParamError),
+    /// The caller's interrupt check said stop (Ctrl-C).
+    Interrupted,
 }
 
 impl core::fmt::Display for MapError {
@@ -66,6 +68,7 @@ impl core::fmt::Display for MapError {
                 write!(f, "Newton did not converge (|F(x) - x| = {residual:.3e})")
             }
             MapError::Param(e) => write!(f, "{e}"),
+            MapError::Interrupted => f.write_str("interrupted"),
         }
     }
 }
@@ -121,14 +124,35 @@ pub fn return_map<C: Controller + Clone>(
     cfg: &SimConfig,
     x: &SectionPoint,
 ) -> Result<Return, MapError> {
+    return_map_interruptible(model, ctrl, cfg, x, &mut || false)
+}
+
+/// [`return_map`] asking `interrupted` every [`crate::run::PROGRESS_EVERY`] grid steps (a few
+/// milliseconds of work, whatever the step `h`).
+///
+/// # Errors
+/// As [`return_map`]; [`MapError::Interrupted`] when `interrupted` said yes.
+pub fn return_map_interruptible<C: Controller + Clone>(
+    model: &CompassModel,
+    ctrl: &C,
+    cfg: &SimConfig,
+    x: &SectionPoint,
+    interrupted: &mut dyn FnMut() -> bool,
+) -> Result<Return, MapError> {
     let x0 = state_from_section(model, x);
     let mut sim = Hybrid::new(*model, *cfg, ctrl.clone(), 0.0, x0).map_err(MapError::Param)?;
+    let mut n: u64 = 0;
     loop {
         if sim.t() >= cfg.duration {
             return Err(MapError::Timeout);
         }
         match sim.advance() {
-            Advance::Grid => {}
+            Advance::Grid => {
+                n += 1;
+                if n & (crate::run::PROGRESS_EVERY - 1) == 0 && interrupted() {
+                    return Err(MapError::Interrupted);
+                }
+            }
             Advance::Event(ev) if ev.kind == EventKind::HeelStrike => {
                 let length = 2.0 * model.params().l * ecc_core::math::sin(ev.pre.alpha()).abs();
                 return Ok(Return {
@@ -154,14 +178,25 @@ pub fn jacobian<C: Controller + Clone>(
     x: &SectionPoint,
     d: f64,
 ) -> Result<Matrix3<f64>, MapError> {
+    central_jacobian(model, ctrl, cfg, x, d, &mut || false)
+}
+
+fn central_jacobian<C: Controller + Clone>(
+    model: &CompassModel,
+    ctrl: &C,
+    cfg: &SimConfig,
+    x: &SectionPoint,
+    d: f64,
+    intr: &mut dyn FnMut() -> bool,
+) -> Result<Matrix3<f64>, MapError> {
     let mut j = Matrix3::zeros();
     for k in 0..3 {
         let mut xp = *x;
         let mut xm = *x;
         xp[k] += d;
         xm[k] -= d;
-        let fp = return_map(model, ctrl, cfg, &xp)?.x_next;
-        let fm = return_map(model, ctrl, cfg, &xm)?.x_next;
+        let fp = return_map_interruptible(model, ctrl, cfg, &xp, intr)?.x_next;
+        let fm = return_map_interruptible(model, ctrl, cfg, &xm, intr)?.x_next;
         j.set_column(k, &((fp - fm) / (2.0 * d)));
     }
     Ok(j)
@@ -227,12 +262,13 @@ fn forward_jacobian<C: Controller + Clone>(
     x: &SectionPoint,
     f: &SectionPoint,
     d: f64,
+    intr: &mut dyn FnMut() -> bool,
 ) -> Result<Matrix3<f64>, MapError> {
     let mut j = Matrix3::zeros();
     for k in 0..3 {
         let mut xp = *x;
         xp[k] += d;
-        let fp = return_map(model, ctrl, cfg, &xp)?.x_next;
+        let fp = return_map_interruptible(model, ctrl, cfg, &xp, intr)?.x_next;
         j.set_column(k, &((fp - f) / d));
     }
     Ok(j)
@@ -266,10 +302,25 @@ pub fn fixed_point<C: Controller + Clone>(
     cfg: &PoincareConfig,
     guess: &SectionPoint,
 ) -> Result<FixedPoint, MapError> {
+    fixed_point_interruptible(model, ctrl, cfg, guess, &mut || false)
+}
+
+/// [`fixed_point`] asking `interrupted` at bounded intervals of work (inside every return map,
+/// see [`return_map_interruptible`]).
+///
+/// # Errors
+/// As [`fixed_point`]; [`MapError::Interrupted`] when `interrupted` said yes.
+pub fn fixed_point_interruptible<C: Controller + Clone>(
+    model: &CompassModel,
+    ctrl: &C,
+    cfg: &PoincareConfig,
+    guess: &SectionPoint,
+    intr: &mut dyn FnMut() -> bool,
+) -> Result<FixedPoint, MapError> {
     let sim = &cfg.sim;
     let mut x = *guess;
     let mut iterations = 0;
-    let mut ret = return_map(model, ctrl, sim, &x)?;
+    let mut ret = return_map_interruptible(model, ctrl, sim, &x, intr)?;
     let mut r = ret.x_next - x;
     let mut residual = r.norm();
     let mut a: Option<Matrix> = None;
@@ -278,7 +329,7 @@ pub fn fixed_point<C: Controller + Clone>(
         let m = match a {
             Some(m) => m,
             None => Matrix::Approximate(
-                forward_jacobian(model, ctrl, sim, &x, &ret.x_next, cfg.fd_step)? - Matrix3::identity(),
+                forward_jacobian(model, ctrl, sim, &x, &ret.x_next, cfg.fd_step, intr)? - Matrix3::identity(),
             ),
         };
         let (Matrix::Approximate(ak) | Matrix::Central(ak)) = m;
@@ -288,12 +339,17 @@ pub fn fixed_point<C: Controller + Clone>(
             let mut lambda = 1.0;
             while lambda >= 1e-3 {
                 let xn = x + dx * lambda;
-                if let Ok(rn) = return_map(model, ctrl, sim, &xn) {
-                    let rr = rn.x_next - xn;
-                    if rr.norm() < residual {
-                        accepted = Some((xn, rn, rr));
-                        break;
+                match return_map_interruptible(model, ctrl, sim, &xn, intr) {
+                    Ok(rn) => {
+                        let rr = rn.x_next - xn;
+                        if rr.norm() < residual {
+                            accepted = Some((xn, rn, rr));
+                            break;
+                        }
                     }
+                    Err(MapError::Interrupted) => return Err(MapError::Interrupted),
+                    // A trial step outside the basin of return: damp it.
+                    Err(_) => {}
                 }
                 lambda *= 0.5;
             }
@@ -312,7 +368,7 @@ pub fn fixed_point<C: Controller + Clone>(
                 residual = r.norm();
             }
             None if !matches!(m, Matrix::Central(_)) => {
-                let j = jacobian(model, ctrl, sim, &x, cfg.fd_step)?;
+                let j = central_jacobian(model, ctrl, sim, &x, cfg.fd_step, intr)?;
                 a = Some(Matrix::Central(j - Matrix3::identity()));
             }
             None => return Err(MapError::NoConvergence { residual }),
@@ -321,7 +377,7 @@ pub fn fixed_point<C: Controller + Clone>(
     if residual >= cfg.tol {
         return Err(MapError::NoConvergence { residual });
     }
-    let jacobian = jacobian(model, ctrl, sim, &x, cfg.fd_step)?;
+    let jacobian = central_jacobian(model, ctrl, sim, &x, cfg.fd_step, intr)?;
     let (eigenvalues, singular_values) = spectrum(&jacobian);
     Ok(FixedPoint {
         x,
@@ -363,12 +419,34 @@ pub fn warmup<C: Controller>(
     x0: &CompassState,
     n: u32,
 ) -> Result<Warmup, ParamError> {
-    if n == 0 {
-        return Ok(Warmup {
+    warmup_interruptible(model, ctrl, sim, x0, n, &mut || false).map(|w| {
+        w.unwrap_or(Warmup {
             guess: section_of(x0),
             steps: 0,
             outcome: Outcome::Walking { steps: 0 },
-        });
+        })
+    })
+}
+
+/// [`warmup`] asking `interrupted` every [`crate::run::PROGRESS_EVERY`] grid steps; `Ok(None)`
+/// when it said yes.
+///
+/// # Errors
+/// [`ParamError`] for an invalid configuration or initial state.
+pub fn warmup_interruptible<C: Controller>(
+    model: &CompassModel,
+    ctrl: C,
+    sim: &SimConfig,
+    x0: &CompassState,
+    n: u32,
+    interrupted: &mut dyn FnMut() -> bool,
+) -> Result<Option<Warmup>, ParamError> {
+    if n == 0 {
+        return Ok(Some(Warmup {
+            guess: section_of(x0),
+            steps: 0,
+            outcome: Outcome::Walking { steps: 0 },
+        }));
     }
     let sim = SimConfig {
         duration: RETURN_TIME_LIMIT * f64::from(n),
@@ -376,15 +454,17 @@ pub fn warmup<C: Controller>(
         record_every: 0,
         ..*sim
     };
-    let r = crate::run::simulate(model, &sim, ctrl, x0)?;
-    Ok(Warmup {
+    let Some(r) = crate::run::simulate_interruptible(model, &sim, ctrl, x0, interrupted)? else {
+        return Ok(None);
+    };
+    Ok(Some(Warmup {
         guess: r
             .steps
             .last()
             .map_or_else(|| section_of(x0), |s| section_of(&s.post_impact)),
         steps: r.steps.len() as u32,
         outcome: r.outcome,
-    })
+    }))
 }
 
 /// One point of a parameter continuation (a sweep): Newton from `prev`, the previous value's
@@ -402,9 +482,30 @@ pub fn continued_fixed_point<C: Controller + Clone>(
     prev: Option<&SectionPoint>,
     warmup_steps: u32,
 ) -> Result<Result<FixedPoint, MapError>, ParamError> {
-    if let Some(Ok(fp)) = prev.map(|g| fixed_point(model, ctrl, cfg, g)) {
-        return Ok(Ok(fp));
+    continued_fixed_point_interruptible(model, ctrl, cfg, x0, prev, warmup_steps, &mut || false)
+}
+
+/// [`continued_fixed_point`] asking `interrupted` at bounded intervals of work.
+///
+/// # Errors
+/// As [`continued_fixed_point`]; the inner error is [`MapError::Interrupted`] when
+/// `interrupted` said yes.
+pub fn continued_fixed_point_interruptible<C: Controller + Clone>(
+    model: &CompassModel,
+    ctrl: &C,
+    cfg: &PoincareConfig,
+    x0: &CompassState,
+    prev: Option<&SectionPoint>,
+    warmup_steps: u32,
+    intr: &mut dyn FnMut() -> bool,
+) -> Result<Result<FixedPoint, MapError>, ParamError> {
+    match prev.map(|g| fixed_point_interruptible(model, ctrl, cfg, g, intr)) {
+        Some(Ok(fp)) => return Ok(Ok(fp)),
+        Some(Err(MapError::Interrupted)) => return Ok(Err(MapError::Interrupted)),
+        _ => {}
     }
-    let wu = warmup(model, ctrl.clone(), &cfg.sim, x0, warmup_steps)?;
-    Ok(fixed_point(model, ctrl, cfg, &wu.guess))
+    let Some(wu) = warmup_interruptible(model, ctrl.clone(), &cfg.sim, x0, warmup_steps, intr)? else {
+        return Ok(Err(MapError::Interrupted));
+    };
+    Ok(fixed_point_interruptible(model, ctrl, cfg, &wu.guess, intr))
 }

@@ -1,7 +1,7 @@
 //! Running a simulation to the end with recording and per-step summaries.
 
 use crate::hybrid::{Advance, Hybrid, Point, SimConfig};
-use crate::record::{EventKind, Outcome, SimResult, StepSummary, TimeSeries};
+use crate::record::{EventKind, Outcome, SimResult, StepEvent, StepSummary, TimeSeries};
 use ecc_core::control::Controller;
 use ecc_core::error::ParamError;
 use ecc_core::model::compass::CompassModel;
@@ -38,22 +38,220 @@ impl StepAcc {
     }
 }
 
-fn push_sample(ts: &mut TimeSeries, model: &CompassModel, p: &Point, mode: u8, step: u32, foot: [f64; 2]) {
-    let s = p.state();
-    ts.t.push(p.t);
-    ts.theta.push([s.theta[0], s.theta[1]]);
-    ts.dtheta.push([s.dtheta[0], s.dtheta[1]]);
-    ts.u.push([p.out.u[0], p.out.u[1]]);
-    // From the point's trig: the energies cost a few multiplications instead of seven `libm` calls.
-    ts.energy.push(model.energy_with(p.trig(), &s));
-    ts.virtual_energy.push(model.virtual_energy_with(p.trig(), &s));
-    ts.zmp.push(p.zmp().unwrap_or(f64::NAN));
-    ts.r_n.push(p.reaction.r_n);
-    ts.r_t.push(p.reaction.r_t);
-    ts.mode.push(mode);
-    ts.status.push(p.out.status.bits());
-    ts.step.push(step);
-    ts.stance_foot.push(foot);
+/// One recorded sample, as the run driver hands it to a [`RunObserver`] (a row of
+/// [`TimeSeries`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sample {
+    /// Time, s.
+    pub t: f64,
+    /// `[theta1, theta2]`, rad.
+    pub theta: [f64; 2],
+    /// `[dtheta1, dtheta2]`, rad/s.
+    pub dtheta: [f64; 2],
+    /// `[u1, u2]`, N·m.
+    pub u: [f64; 2],
+    /// Total energy `E` (Eq. 9), J.
+    pub energy: f64,
+    /// Virtual energy `E_phi` (Eq. 7), J.
+    pub virtual_energy: f64,
+    /// ZMP from the ankle (Eq. 14), m; NaN when `R_n <= 0`.
+    pub zmp: f64,
+    /// Normal ground reaction `R_n`, N.
+    pub r_n: f64,
+    /// Tangential ground reaction `R_t`, N.
+    pub r_t: f64,
+    /// Controller mode.
+    pub mode: u8,
+    /// Controller status bits.
+    pub status: u8,
+    /// Heel strikes before this sample.
+    pub step: u32,
+    /// World position of the stance foot, m.
+    pub stance_foot: [f64; 2],
+}
+
+impl Sample {
+    fn of(model: &CompassModel, p: &Point, mode: u8, step: u32, foot: [f64; 2]) -> Self {
+        let s = p.state();
+        Self {
+            t: p.t,
+            theta: [s.theta[0], s.theta[1]],
+            dtheta: [s.dtheta[0], s.dtheta[1]],
+            u: [p.out.u[0], p.out.u[1]],
+            // From the point's trig: the energies cost a few multiplications instead of seven
+            // `libm` calls.
+            energy: model.energy_with(p.trig(), &s),
+            virtual_energy: model.virtual_energy_with(p.trig(), &s),
+            zmp: p.zmp().unwrap_or(f64::NAN),
+            r_n: p.reaction.r_n,
+            r_t: p.reaction.r_t,
+            mode,
+            status: p.out.status.bits(),
+            step,
+            stance_foot: foot,
+        }
+    }
+}
+
+impl TimeSeries {
+    /// Appends one sample.
+    #[inline]
+    pub fn push(&mut self, s: &Sample) {
+        self.t.push(s.t);
+        self.theta.push(s.theta);
+        self.dtheta.push(s.dtheta);
+        self.u.push(s.u);
+        self.energy.push(s.energy);
+        self.virtual_energy.push(s.virtual_energy);
+        self.zmp.push(s.zmp);
+        self.r_n.push(s.r_n);
+        self.r_t.push(s.r_t);
+        self.mode.push(s.mode);
+        self.status.push(s.status);
+        self.step.push(s.step);
+        self.stance_foot.push(s.stance_foot);
+    }
+}
+
+/// Whether a run goes on, as a [`RunObserver`] answers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[must_use]
+pub enum Flow {
+    /// Go on.
+    Continue,
+    /// Stop the run now (an interrupt, a failed writer); [`RunEnd::stopped`] says so.
+    Stop,
+}
+
+/// What a run hands out while it runs: the one run loop ([`run_observed`]) feeds the in-memory
+/// [`Recorder`] behind [`simulate`], and the streaming writers (MCAP, CSV) of the command line
+/// and the bindings, alike.
+///
+/// Calls come in time order. At an event: [`event`](Self::event), then (at a heel strike)
+/// [`step`](Self::step), then the samples just before and just after it (both at the event's
+/// time). [`progress`](Self::progress) comes every [`PROGRESS_EVERY`] grid steps and once at the
+/// end: it is the place to poll for an interrupt.
+pub trait RunObserver {
+    /// A recorded sample (decimated by `record_every`; none when it is 0).
+    fn sample(&mut self, s: &Sample) -> Flow;
+    /// An event.
+    fn event(&mut self, e: &StepEvent) -> Flow;
+    /// A completed step, at its heel strike.
+    fn step(&mut self, s: &StepSummary) -> Flow;
+    /// How far the run has got.
+    fn progress(&mut self, p: &Progress) -> Flow;
+}
+
+/// The in-memory observer: the whole time series, events and step summaries, reserved up front
+/// from the duration so that the stepping loop does not allocate (events beyond the estimate of
+/// one per 50 ms would).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Recorder {
+    /// The samples.
+    pub series: TimeSeries,
+    /// The events.
+    pub events: Vec<StepEvent>,
+    /// The step summaries.
+    pub steps: Vec<StepSummary>,
+}
+
+impl Recorder {
+    /// With room for a run of `cfg`.
+    pub fn for_config(cfg: &SimConfig) -> Self {
+        let n_grid = (cfg.duration / cfg.h).ceil() as usize;
+        let est_events = (cfg.duration / 0.05).ceil() as usize + 16;
+        let cap = if cfg.record_every == 0 {
+            0
+        } else {
+            n_grid / cfg.record_every as usize + 2 + 2 * est_events
+        };
+        Self {
+            series: TimeSeries::with_capacity(cap),
+            events: Vec::with_capacity(est_events),
+            steps: Vec::with_capacity(est_events),
+        }
+    }
+
+    /// The run's result from what was recorded and how it ended.
+    pub fn into_result(self, end: RunEnd) -> SimResult {
+        SimResult {
+            series: self.series,
+            events: self.events,
+            steps: self.steps,
+            outcome: end.outcome,
+            t_final: end.t_final,
+            x_final: end.x_final,
+            rk4_steps: end.rk4_steps,
+        }
+    }
+}
+
+impl RunObserver for Recorder {
+    #[inline]
+    fn sample(&mut self, s: &Sample) -> Flow {
+        self.series.push(s);
+        Flow::Continue
+    }
+    #[inline]
+    fn event(&mut self, e: &StepEvent) -> Flow {
+        self.events.push(*e);
+        Flow::Continue
+    }
+    #[inline]
+    fn step(&mut self, s: &StepSummary) -> Flow {
+        self.steps.push(*s);
+        Flow::Continue
+    }
+    #[inline]
+    fn progress(&mut self, _p: &Progress) -> Flow {
+        Flow::Continue
+    }
+}
+
+/// A [`Recorder`] that also reports progress to a closure (which may stop the run).
+struct Reporting<'a, F: FnMut(&Progress) -> Flow> {
+    rec: &'a mut Recorder,
+    report: F,
+}
+
+impl<F: FnMut(&Progress) -> Flow> RunObserver for Reporting<'_, F> {
+    #[inline]
+    fn sample(&mut self, s: &Sample) -> Flow {
+        self.rec.sample(s)
+    }
+    #[inline]
+    fn event(&mut self, e: &StepEvent) -> Flow {
+        self.rec.event(e)
+    }
+    #[inline]
+    fn step(&mut self, s: &StepSummary) -> Flow {
+        self.rec.step(s)
+    }
+    #[inline]
+    fn progress(&mut self, p: &Progress) -> Flow {
+        (self.report)(p)
+    }
+}
+
+/// How a run ended ([`run_observed`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunEnd {
+    /// Why it ended (for a stopped run: still walking, with the steps so far).
+    pub outcome: Outcome,
+    /// Whether an observer stopped it ([`Flow::Stop`]) before its end.
+    pub stopped: bool,
+    /// Final time, s.
+    pub t_final: f64,
+    /// Final state.
+    pub x_final: CompassState,
+    /// Integration steps taken.
+    pub rk4_steps: u64,
+    /// Heel strikes.
+    pub heel_strikes: u32,
+    /// Events.
+    pub events: u64,
+    /// Samples handed to the observer.
+    pub samples: u64,
 }
 
 /// How far a run has got, as [`simulate_with_progress`] reports it.
@@ -85,10 +283,8 @@ impl Progress {
 /// per 4096 steps) costs nothing measurable.
 pub const PROGRESS_EVERY: u64 = 4096;
 
-/// Simulates from `(t0 = 0, x0)` until the duration, the step limit, a fall or an error.
-///
-/// Memory for the time series and events is reserved before the loop from the duration, so the
-/// stepping loop itself does not allocate (events beyond the estimate of one per 50 ms would).
+/// Simulates from `(t0 = 0, x0)` until the duration, the step limit, a fall or an error, and
+/// keeps everything in memory ([`Recorder`]).
 ///
 /// # Errors
 /// [`ParamError`] for an invalid configuration or initial state.
@@ -98,8 +294,9 @@ pub fn simulate<C: Controller>(
     ctrl: C,
     x0: &CompassState,
 ) -> Result<SimResult, ParamError> {
-    // The empty report compiles away: this is the same loop as before progress existed.
-    run(model, cfg, ctrl, x0, |_| {})
+    let mut rec = Recorder::for_config(cfg);
+    let end = run_observed(model, cfg, ctrl, x0, &mut rec)?;
+    Ok(rec.into_result(end))
 }
 
 /// [`simulate`], calling `progress` every [`PROGRESS_EVERY`] grid steps and once at the end (the
@@ -114,40 +311,93 @@ pub fn simulate_with_progress<C: Controller>(
     x0: &CompassState,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<SimResult, ParamError> {
-    run(model, cfg, ctrl, x0, progress)
+    let mut rec = Recorder::for_config(cfg);
+    let end = run_observed(
+        model,
+        cfg,
+        ctrl,
+        x0,
+        &mut Reporting {
+            rec: &mut rec,
+            report: |p: &Progress| {
+                progress(*p);
+                Flow::Continue
+            },
+        },
+    )?;
+    Ok(rec.into_result(end))
 }
 
-fn run<C: Controller>(
+/// [`simulate`] that `interrupted` may stop: it is asked every [`PROGRESS_EVERY`] grid steps
+/// (a few milliseconds of work) and at the end; `Ok(None)` when it said yes.
+///
+/// # Errors
+/// [`ParamError`] for an invalid configuration or initial state.
+pub fn simulate_interruptible<C: Controller>(
     model: &CompassModel,
     cfg: &SimConfig,
     ctrl: C,
     x0: &CompassState,
-    mut progress: impl FnMut(Progress),
-) -> Result<SimResult, ParamError> {
+    interrupted: &mut dyn FnMut() -> bool,
+) -> Result<Option<SimResult>, ParamError> {
+    let mut rec = Recorder::for_config(cfg);
+    let end = run_observed(
+        model,
+        cfg,
+        ctrl,
+        x0,
+        &mut Reporting {
+            rec: &mut rec,
+            report: |_: &Progress| {
+                if interrupted() {
+                    Flow::Stop
+                } else {
+                    Flow::Continue
+                }
+            },
+        },
+    )?;
+    Ok((!end.stopped).then(|| rec.into_result(end)))
+}
+
+/// The run loop: simulates from `(t0 = 0, x0)` until the duration, the step limit, a fall, an
+/// error or an observer's [`Flow::Stop`], handing every sample, event, step and progress report
+/// to `obs` (see [`RunObserver`] for the order). Nothing is kept here: memory is the observer's.
+///
+/// # Errors
+/// [`ParamError`] for an invalid configuration or initial state (before any call to `obs`).
+pub fn run_observed<C: Controller, O: RunObserver + ?Sized>(
+    model: &CompassModel,
+    cfg: &SimConfig,
+    ctrl: C,
+    x0: &CompassState,
+    obs: &mut O,
+) -> Result<RunEnd, ParamError> {
+    run(model, cfg, ctrl, x0, obs)
+}
+
+fn run<C: Controller, O: RunObserver + ?Sized>(
+    model: &CompassModel,
+    cfg: &SimConfig,
+    ctrl: C,
+    x0: &CompassState,
+    obs: &mut O,
+) -> Result<RunEnd, ParamError> {
     let mut sim = Hybrid::new(*model, *cfg, ctrl, 0.0, *x0)?;
-    let n_grid = (cfg.duration / cfg.h).ceil() as usize;
-    let est_events = (cfg.duration / 0.05).ceil() as usize + 16;
-    let cap = if cfg.record_every == 0 {
-        0
-    } else {
-        n_grid / cfg.record_every as usize + 2 + 2 * est_events
-    };
-    let mut series = TimeSeries::with_capacity(cap);
-    let mut events = Vec::with_capacity(est_events);
-    let mut steps = Vec::with_capacity(est_events);
     let record = cfg.record_every > 0;
     let foot = |s: &Hybrid<C>| [s.stance_foot()[0], s.stance_foot()[1]];
-
-    if record {
-        push_sample(
-            &mut series,
-            model,
-            sim.point(),
-            sim.controller().mode_index(),
-            0,
-            foot(&sim),
-        );
+    let (mut samples, mut events) = (0u64, 0u64);
+    let mut stopped = false;
+    // `?`-like early exit on an observer's `Stop`.
+    macro_rules! feed {
+        ($call:expr) => {
+            if $call == Flow::Stop {
+                stopped = true;
+                break Outcome::Walking { steps: sim.steps() };
+            }
+        };
     }
+
     let mut acc = StepAcc::new(sim.point());
     let mut n: u64 = 0;
     // Grid steps until the next recorded sample (a countdown instead of a 64-bit `n % every`).
@@ -159,110 +409,125 @@ fn run<C: Controller>(
         rk4_steps: sim.rk4_steps(),
     };
     let t_end = cfg.duration;
-    let outcome = loop {
-        if let Some(o) = sim.ended() {
-            break o;
-        }
-        if sim.t() >= t_end - 0.5 * cfg.event_tol {
-            break Outcome::Walking { steps: sim.steps() };
-        }
-        // Only the pre-event sample needs these.
-        let (before_mode, before_step, before_foot) = if record {
-            (sim.controller().mode_index(), sim.steps(), foot(&sim))
-        } else {
-            (0, 0, [0.0; 2])
-        };
-        match sim.advance() {
-            Advance::Grid => {
-                n += 1;
-                acc.add(sim.point());
-                if n & (PROGRESS_EVERY - 1) == 0 {
-                    progress(report(&sim));
-                }
-                if record {
-                    to_record -= 1;
-                }
-                if record && to_record == 0 {
-                    to_record = cfg.record_every;
-                    push_sample(
-                        &mut series,
-                        model,
-                        sim.point(),
-                        sim.controller().mode_index(),
-                        sim.steps(),
-                        foot(&sim),
-                    );
-                }
+    if record {
+        samples += 1;
+        let s0 = Sample::of(model, sim.point(), sim.controller().mode_index(), 0, foot(&sim));
+        stopped = obs.sample(&s0) == Flow::Stop;
+    }
+    let outcome = if stopped {
+        Outcome::Walking { steps: 0 }
+    } else {
+        loop {
+            if let Some(o) = sim.ended() {
+                break o;
             }
-            Advance::Event(ev) => {
-                let pre = *sim.pre_event_point();
-                acc.add(&pre);
-                if record {
-                    push_sample(&mut series, model, &pre, before_mode, before_step, before_foot);
-                    push_sample(
-                        &mut series,
-                        model,
-                        sim.point(),
-                        sim.controller().mode_index(),
-                        sim.steps(),
-                        foot(&sim),
-                    );
+            if sim.t() >= t_end - 0.5 * cfg.event_tol {
+                break Outcome::Walking { steps: sim.steps() };
+            }
+            // Only the pre-event sample needs these.
+            let (before_mode, before_step, before_foot) = if record {
+                (sim.controller().mode_index(), sim.steps(), foot(&sim))
+            } else {
+                (0, 0, [0.0; 2])
+            };
+            match sim.advance() {
+                Advance::Grid => {
+                    n += 1;
+                    acc.add(sim.point());
+                    if n & (PROGRESS_EVERY - 1) == 0 {
+                        feed!(obs.progress(&report(&sim)));
+                    }
+                    if record {
+                        to_record -= 1;
+                    }
+                    if record && to_record == 0 {
+                        to_record = cfg.record_every;
+                        samples += 1;
+                        feed!(obs.sample(&Sample::of(
+                            model,
+                            sim.point(),
+                            sim.controller().mode_index(),
+                            sim.steps(),
+                            foot(&sim),
+                        )));
+                    }
                 }
-                events.push(ev);
-                if ev.kind == EventKind::HeelStrike {
-                    let period = ev.t - acc.t_start;
-                    let length = 2.0 * model.params().l * ecc_core::math::sin(ev.pre.alpha()).abs();
-                    let work_abs = pre.x[5] - acc.wabs0;
-                    let weight = model.total_mass() * model.params().g;
-                    steps.push(StepSummary {
-                        index: ev.step - 1,
-                        t_start: acc.t_start,
-                        period,
-                        length,
-                        speed: if period > 0.0 { length / period } else { 0.0 },
-                        energy_input: pre.x[4] - acc.w0,
-                        actuator_work: work_abs,
-                        cost_of_transport: if length > 0.0 {
-                            work_abs / (weight * length)
-                        } else {
-                            f64::INFINITY
-                        },
-                        max_abs_u1: acc.max_u[0],
-                        max_abs_u2: acc.max_u[1],
-                        zmp_range: acc.zmp,
-                        post_impact: ev.post,
-                    });
-                    acc = StepAcc::new(sim.point());
-                    if cfg.max_steps.is_some_and(|m| sim.steps() >= m) {
+                Advance::Event(ev) => {
+                    let pre = *sim.pre_event_point();
+                    acc.add(&pre);
+                    events += 1;
+                    feed!(obs.event(&ev));
+                    let mut step_done = false;
+                    if ev.kind == EventKind::HeelStrike {
+                        let period = ev.t - acc.t_start;
+                        let length = 2.0 * model.params().l * ecc_core::math::sin(ev.pre.alpha()).abs();
+                        let work_abs = pre.x[5] - acc.wabs0;
+                        let weight = model.total_mass() * model.params().g;
+                        feed!(obs.step(&StepSummary {
+                            index: ev.step - 1,
+                            t_start: acc.t_start,
+                            period,
+                            length,
+                            speed: if period > 0.0 { length / period } else { 0.0 },
+                            energy_input: pre.x[4] - acc.w0,
+                            actuator_work: work_abs,
+                            cost_of_transport: if length > 0.0 {
+                                work_abs / (weight * length)
+                            } else {
+                                f64::INFINITY
+                            },
+                            max_abs_u1: acc.max_u[0],
+                            max_abs_u2: acc.max_u[1],
+                            zmp_range: acc.zmp,
+                            post_impact: ev.post,
+                        }));
+                        acc = StepAcc::new(sim.point());
+                        step_done = true;
+                    } else {
+                        acc.add(sim.point());
+                    }
+                    if record {
+                        samples += 2;
+                        feed!(obs.sample(&Sample::of(model, &pre, before_mode, before_step, before_foot)));
+                        feed!(obs.sample(&Sample::of(
+                            model,
+                            sim.point(),
+                            sim.controller().mode_index(),
+                            sim.steps(),
+                            foot(&sim),
+                        )));
+                    }
+                    if step_done && cfg.max_steps.is_some_and(|m| sim.steps() >= m) {
                         break Outcome::Walking { steps: sim.steps() };
                     }
-                } else {
-                    acc.add(sim.point());
                 }
-            }
-            Advance::Ended(o) => {
-                if record {
-                    push_sample(
-                        &mut series,
-                        model,
-                        sim.point(),
-                        sim.controller().mode_index(),
-                        sim.steps(),
-                        foot(&sim),
-                    );
+                Advance::Ended(o) => {
+                    if record {
+                        samples += 1;
+                        feed!(obs.sample(&Sample::of(
+                            model,
+                            sim.point(),
+                            sim.controller().mode_index(),
+                            sim.steps(),
+                            foot(&sim),
+                        )));
+                    }
+                    break o;
                 }
-                break o;
             }
         }
     };
-    progress(report(&sim));
-    Ok(SimResult {
-        series,
-        events,
-        steps,
+    if !stopped && obs.progress(&report(&sim)) == Flow::Stop {
+        stopped = true;
+    }
+    Ok(RunEnd {
         outcome,
+        stopped,
         t_final: sim.t(),
         x_final: sim.point().state(),
         rk4_steps: sim.rk4_steps(),
+        heel_strikes: sim.steps(),
+        events,
+        samples,
     })
 }

@@ -6,8 +6,10 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use super::limit_cycle::option_error;
-use super::output::{check_writable, progress_enabled, spinner, write_atomically};
-use super::{CliError, FixedPointArgs, RunArgs};
+use super::output::{
+    check_distinct_outputs, check_output, fmt_float, progress_enabled, spinner, write_output,
+};
+use super::{interrupt, CliError, FixedPointArgs, RunArgs};
 use ecc_sim::kneed::{self, KneedScenario};
 
 fn configure(sc: &mut KneedScenario, duration: Option<f64>, h: Option<f64>) -> Result<(), CliError> {
@@ -34,28 +36,44 @@ pub fn run(a: &RunArgs, w: &mut impl Write, mut sc: KneedScenario) -> Result<(),
             .clone()
             .unwrap_or_else(|| PathBuf::from(format!("{}.mcap", sc.name)))
     });
-    for p in log_path.iter().chain(a.csv.iter()) {
-        check_writable(p)?;
-    }
+    let log_out = log_path.as_deref().map(check_output).transpose()?;
+    let csv_out = a.csv.as_deref().map(check_output).transpose()?;
+    check_distinct_outputs(&[(log_out.as_ref(), "--out"), (csv_out.as_ref(), "--csv")])?;
     let pb = spinner(progress_enabled(a.quiet), format!("simulating `{}`", sc.name));
-    let r = sc.simulate();
+    let r = kneed::simulate_interruptible(
+        &sc.model,
+        &sc.sim,
+        sc.controller,
+        &sc.x0,
+        &mut interrupt::interrupted,
+    );
     pb.finish_and_clear();
     let r = r.map_err(|err| CliError::Param {
         context: "scenario",
         err,
     })?;
+    let Some(r) = r else {
+        // Files are written after the run: nothing was opened yet.
+        return Err(CliError::Interrupted {
+            signal: interrupt::received().unwrap_or(interrupt::Signal::Int),
+            message: format!(
+                "stopped before t = {} s; nothing was written",
+                fmt_float(sc.sim.duration)
+            ),
+        });
+    };
     let io = |e: std::io::Error| CliError::Output {
         path: PathBuf::from("<stdout>"),
         message: e.to_string(),
     };
     kneed::write_run_report(w, &sc, &r).map_err(io)?;
-    if let Some(p) = &log_path {
-        kneed::write_mcap(p, &sc, &r)?;
-        writeln!(w, "wrote log {}", p.display()).map_err(io)?;
+    if let Some(o) = &log_out {
+        kneed::write_mcap(o.path(), &sc, &r)?;
+        writeln!(w, "wrote log {}", o.path().display()).map_err(io)?;
     }
-    if let Some(p) = &a.csv {
-        write_atomically(p, |f| kneed::write_csv(f, &r.series))?;
-        writeln!(w, "wrote {}", p.display()).map_err(io)?;
+    if let Some(o) = &csv_out {
+        write_output(o, |f| kneed::write_csv(f, &r.series))?;
+        writeln!(w, "wrote {}", o.path().display()).map_err(io)?;
     }
     Ok(())
 }

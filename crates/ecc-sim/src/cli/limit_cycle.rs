@@ -7,13 +7,12 @@
 //! previous value's fixed point (natural continuation), falling back to a fresh warm-up when that
 //! fails, so that the branch followed is the one of the first value.
 
-use super::output::{bar, cell, check_writable, csv_num, progress_enabled, spinner, write_atomically};
+use super::output::{bar, cell, check_output, csv_num, fmt_float, progress_enabled, spinner, write_output};
 use super::run::{controller_text, print_identity};
-use super::{load_scenario, out, CliError, FixedPointArgs, PoincareArgs, SweepArgs};
+use super::{interrupt, load_scenario, out, CliError, FixedPointArgs, PoincareArgs, SweepArgs};
 use ecc_core::error::ParamError;
 use ecc_sim::poincare::{
-    self, fixed_point as newton, state_from_section, FixedPoint, MapError, PoincareConfig, SectionPoint,
-    Warmup, RETURN_TIME_LIMIT,
+    self, state_from_section, FixedPoint, MapError, PoincareConfig, SectionPoint, Warmup, RETURN_TIME_LIMIT,
 };
 use ecc_sim::scenario::{Scenario, ScenarioError};
 use ecc_sim::SimConfig;
@@ -67,14 +66,49 @@ fn poincare_config(sc: &Scenario, a: &PoincareArgs) -> Result<PoincareConfig, Cl
     })
 }
 
-/// The warm-up as the CLI reports it: [`poincare::warmup`] with its error mapped.
+/// The most warm-up steps: each may take up to [`RETURN_TIME_LIMIT`] of simulated time, and a
+/// run is at most 1e6 s (`SimConfig::validate`).
+const MAX_WARMUP: u32 = (1e6 / RETURN_TIME_LIMIT) as u32;
+
+/// Checks `--warmup` by its own name (its simulated time would otherwise be blamed on the
+/// scenario's `duration`).
+fn check_warmup(n: u32) -> Result<(), CliError> {
+    if n > MAX_WARMUP {
+        return Err(option_error(
+            "--warmup",
+            format!(
+                "{n} steps is more than {MAX_WARMUP} (each step may take up to {RETURN_TIME_LIMIT} s of \
+                 simulated time, and a run is at most 1e6 s)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The error of a command stopped by a signal during the Poincaré analysis (nothing written).
+fn interrupted(what: &str) -> CliError {
+    CliError::Interrupted {
+        signal: interrupt::received().unwrap_or(interrupt::Signal::Int),
+        message: format!("stopped during {what}; nothing was written"),
+    }
+}
+
+/// The warm-up as the CLI reports it: [`poincare::warmup_interruptible`] with its error mapped.
 fn warmup(sc: &Scenario, cfg: &PoincareConfig, n: u32) -> Result<Warmup, CliError> {
-    poincare::warmup(&sc.model, sc.controller, &cfg.sim, &sc.x0, n).map_err(|err: ParamError| {
-        CliError::Param {
-            context: "scenario",
-            err,
-        }
-    })
+    check_warmup(n)?;
+    poincare::warmup_interruptible(
+        &sc.model,
+        sc.controller,
+        &cfg.sim,
+        &sc.x0,
+        n,
+        &mut interrupt::interrupted,
+    )
+    .map_err(|err: ParamError| CliError::Param {
+        context: "scenario",
+        err,
+    })?
+    .ok_or_else(|| interrupted("the warm-up walk"))
 }
 
 fn fmt_vec(x: &SectionPoint) -> String {
@@ -117,8 +151,17 @@ pub fn fixed_point(a: &FixedPointArgs, w: &mut impl Write) -> Result<(), CliErro
         a.poincare.warmup,
         wu.outcome
     );
-    let fp = newton(&sc.model, &sc.controller, &cfg, &wu.guess);
+    let fp = poincare::fixed_point_interruptible(
+        &sc.model,
+        &sc.controller,
+        &cfg,
+        &wu.guess,
+        &mut interrupt::interrupted,
+    );
     pb.finish_and_clear();
+    if fp == Err(MapError::Interrupted) {
+        return Err(interrupted("Newton's iteration"));
+    }
     let fp = fp.map_err(|err| CliError::NoFixedPoint {
         scenario: sc.name.clone(),
         err,
@@ -218,6 +261,7 @@ pub fn sweep(a: &SweepArgs, w: &mut impl Write) -> Result<(), CliError> {
         ));
     }
     let base = load_scenario(&a.scenario)?;
+    check_warmup(a.poincare.warmup)?;
     if a.steps == 0 {
         return Err(option_error("--steps", "must be at least 1"));
     }
@@ -255,9 +299,7 @@ pub fn sweep(a: &SweepArgs, w: &mut impl Write) -> Result<(), CliError> {
         .iter()
         .map(|s| poincare_config(s, &a.poincare))
         .collect::<Result<Vec<_>, _>>()?;
-    if let Some(p) = &a.csv {
-        check_writable(p)?;
-    }
+    let csv_out = a.csv.as_deref().map(check_output).transpose()?;
 
     print_identity(w, &base);
     out!(
@@ -301,18 +343,29 @@ pub fn sweep(a: &SweepArgs, w: &mut impl Write) -> Result<(), CliError> {
     let mut rows = Vec::with_capacity(values.len());
     let mut prev: Option<SectionPoint> = None;
     for ((&value, sc), cfg) in values.iter().zip(&scenarios).zip(&cfgs) {
-        let result = poincare::continued_fixed_point(
+        let result = poincare::continued_fixed_point_interruptible(
             &sc.model,
             &sc.controller,
             cfg,
             &sc.x0,
             prev.as_ref(),
             a.poincare.warmup,
+            &mut interrupt::interrupted,
         )
         .map_err(|err| CliError::Param {
             context: "scenario",
             err,
         })?;
+        if matches!(result, Err(MapError::Interrupted)) {
+            pb.finish_and_clear();
+            return Err(interrupted(&format!(
+                "the sweep, at {} = {} ({} of {} values done)",
+                a.param,
+                fmt_float(value),
+                rows.len(),
+                values.len()
+            )));
+        }
         let result = result.map(|fp| {
             let e = sc.model.energy(&state_from_section(&sc.model, &fp.x));
             (fp, e)
@@ -330,8 +383,8 @@ pub fn sweep(a: &SweepArgs, w: &mut impl Write) -> Result<(), CliError> {
     out!(w, "");
     out!(w, "{found} of {} values with a fixed point", rows.len());
 
-    if let Some(p) = &a.csv {
-        write_atomically(p, |f| {
+    if let Some(o) = &csv_out {
+        write_output(o, |f| {
             writeln!(
                 f,
                 "{},max_singular_value,spectral_radius,period,length,speed,E_post,x1,x2,x3,stable",
@@ -364,7 +417,7 @@ pub fn sweep(a: &SweepArgs, w: &mut impl Write) -> Result<(), CliError> {
             }
             Ok(())
         })?;
-        out!(w, "wrote {}", p.display());
+        out!(w, "wrote {}", o.path().display());
     }
     Ok(())
 }

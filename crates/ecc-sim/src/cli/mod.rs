@@ -11,6 +11,7 @@
 //! 1 when `fixed-point` finds no fixed point; 2 for bad input (unknown scenario, invalid TOML
 //! file, invalid option value, unwritable output path), with one `error: ...` line on stderr.
 
+mod interrupt;
 mod kneed;
 mod limit_cycle;
 mod output;
@@ -35,8 +36,16 @@ Exit status:
      fixed point as rows of their own.
   1  `fixed-point` found no fixed point (Newton did not converge or the walker does not return).
   2  bad input: unknown scenario, invalid scenario file (unknown key, wrong type, value out of
-     range), invalid option, or an output path that cannot be written. One line `error: ...` on
-     stderr names the problem; no output file is left behind.";
+     range), invalid option, or an output path that cannot be written (a directory, a missing
+     directory, the same file for two outputs). One line `error: ...` on stderr names the
+     problem; no output file is left behind.
+  130, 143  stopped by Ctrl-C (SIGINT) or SIGTERM within milliseconds: one line
+     `ecc-sim: interrupted by ...` says where and what was kept; temporary files are removed and
+     existing files are left as they were.
+
+Output paths (--out, --csv): a new name or a regular file is written atomically (a hidden
+temporary file renamed over it when complete); a character device or FIFO (/dev/null, a pipe)
+is written through, never replaced.";
 
 /// Simulate the compass-like biped of Asano et al. (2007) under Energy Constraint Control.
 #[derive(Debug, Parser)]
@@ -177,6 +186,13 @@ pub enum CliError {
     },
     /// The MCAP log could not be written.
     Log(LogError),
+    /// A signal stopped the command (exit status 130 for SIGINT, 143 for SIGTERM).
+    Interrupted {
+        /// Which.
+        signal: interrupt::Signal,
+        /// Where it stopped and what was kept, in words.
+        message: String,
+    },
     /// No fixed point was found (exit code 1).
     NoFixedPoint {
         /// The scenario.
@@ -198,6 +214,7 @@ impl CliError {
     pub fn exit_code(&self) -> u8 {
         match self {
             CliError::NoFixedPoint { .. } | CliError::KneedNoFixedPoint { .. } => 1,
+            CliError::Interrupted { signal, .. } => signal.exit_code(),
             _ => 2,
         }
     }
@@ -241,6 +258,9 @@ impl fmt::Display for CliError {
                 write!(f, "cannot write `{}`: {}", path.display(), one_line(message))
             }
             CliError::Log(e) => f.write_str(&one_line(&e.to_string())),
+            CliError::Interrupted { signal, message } => {
+                write!(f, "interrupted by {}: {message}", signal.describe())
+            }
             CliError::KneedNoFixedPoint { scenario, err } => {
                 write!(
                     f,
@@ -256,6 +276,22 @@ impl fmt::Display for CliError {
                 )
             }
         }
+    }
+}
+
+impl From<ecc_sim::output::OutputError> for CliError {
+    fn from(e: ecc_sim::output::OutputError) -> Self {
+        use ecc_sim::output::OutputError as O;
+        let path = e.path().to_path_buf();
+        let message = match e {
+            O::NoFileName { .. } => "it does not end in a file name".to_owned(),
+            O::Refused { reason, .. } => reason,
+            O::SameFile { first, second, .. } => {
+                format!("it is given for both {first} and {second}; each output needs its own file")
+            }
+            O::Io { op, source, .. } => format!("cannot {op} it: {source}"),
+        };
+        CliError::Output { path, message }
     }
 }
 
@@ -276,6 +312,12 @@ pub fn load_scenario(name_or_path: &str) -> Result<Scenario, CliError> {
 /// Parses the arguments, runs the command and maps errors to `error: ...` and the exit code.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    // The commands that poll for it; the kneed fixed point does not (its Newton iteration has no
+    // poll), so Ctrl-C keeps its default action there (it writes no file).
+    let kneed_fixed_point = matches!(&cli.command, Command::FixedPoint(a) if ecc_sim::kneed::KneedScenario::named(&a.scenario).is_some());
+    if !kneed_fixed_point {
+        interrupt::install();
+    }
     let mut stdout = std::io::stdout().lock();
     let result = match cli.command {
         Command::Run(a) => run::run(&a, &mut stdout),
@@ -287,7 +329,11 @@ pub fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             let _ = stdout.flush();
-            eprintln!("error: {e}");
+            match e {
+                // Not an error of the input: the user asked to stop.
+                CliError::Interrupted { .. } => eprintln!("ecc-sim: {e}"),
+                _ => eprintln!("error: {e}"),
+            }
             ExitCode::from(e.exit_code())
         }
     }

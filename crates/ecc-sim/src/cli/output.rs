@@ -1,101 +1,51 @@
-//! Output helpers of the command line: path checks before long computations, atomic CSV files,
-//! progress indicators and table cells.
+//! Output helpers of the command line: path checks before long computations (by the rule of
+//! [`ecc_sim::output`]), whole-file outputs, progress indicators and table cells.
 
 use super::CliError;
+use ecc_sim::output::{check_distinct, OutputFile, OutputPath};
 use ecc_sim::run::Progress;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressState, ProgressStyle};
-use std::fs::{self, File, OpenOptions};
-use std::io::{self, BufWriter, IsTerminal, Write};
-use std::path::{Path, PathBuf};
+use std::io::{self, IsTerminal, Write};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
-fn output_error(path: &Path, message: impl Into<String>) -> CliError {
-    CliError::Output {
-        path: path.to_path_buf(),
-        message: message.into(),
-    }
-}
-
-/// The directory a file at `path` would be created in.
-fn parent_dir(path: &Path) -> &Path {
-    match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    }
-}
-
-/// Checks, before any computation, that a file can be created at `path`: it names a file, its
-/// directory exists, and the directory accepts a new file (probed with a hidden file that is
-/// removed at once; an existing file at `path` is left untouched).
+/// An output path checked by the rule of [`ecc_sim::output`] (before any computation).
 ///
 /// # Errors
 /// [`CliError::Output`] naming the path and the reason.
-pub fn check_writable(path: &Path) -> Result<(), CliError> {
-    if path.file_name().is_none() {
-        return Err(output_error(path, "it does not end in a file name"));
-    }
-    if path.is_dir() {
-        return Err(output_error(path, "it is a directory"));
-    }
-    let dir = parent_dir(path);
-    match fs::metadata(dir) {
-        Ok(m) if m.is_dir() => {}
-        Ok(_) => {
-            return Err(output_error(
-                path,
-                format!("`{}` is not a directory", dir.display()),
-            ))
-        }
-        Err(e) => return Err(output_error(path, format!("directory `{}`: {e}", dir.display()))),
-    }
-    let probe = temp_path(path, "probe");
-    match OpenOptions::new().write(true).create_new(true).open(&probe) {
-        Ok(f) => {
-            drop(f);
-            let _ = fs::remove_file(&probe);
-        }
-        Err(e) => return Err(output_error(path, e.to_string())),
-    }
-    if path.exists() {
-        // Replacing is a rename, but a read-only file signals that the user wants it kept.
-        if let Err(e) = OpenOptions::new().append(true).open(path) {
-            return Err(output_error(path, e.to_string()));
-        }
-    }
-    Ok(())
+pub fn check_output(path: &Path) -> Result<OutputPath, CliError> {
+    OutputPath::check(path).map_err(CliError::from)
 }
 
-/// A hidden sibling of `path`: `.<name>.<tag>-<pid>`.
-fn temp_path(path: &Path, tag: &str) -> PathBuf {
-    let mut name = std::ffi::OsString::from(".");
-    name.push(path.file_name().unwrap_or_default());
-    name.push(format!(".{tag}-{}", std::process::id()));
-    parent_dir(path).join(name)
+/// Refuses two outputs of one command on the same file.
+///
+/// # Errors
+/// [`CliError::Output`] naming the second path.
+pub fn check_distinct_outputs(outputs: &[(Option<&OutputPath>, &str)]) -> Result<(), CliError> {
+    let given: Vec<(&OutputPath, &str)> = outputs
+        .iter()
+        .filter_map(|(o, what)| o.map(|o| (o, *what)))
+        .collect();
+    check_distinct(&given).map_err(CliError::from)
 }
 
-/// Writes a file atomically: `body` writes into a hidden temporary file next to `path`, which is
-/// renamed over `path` on success and removed on any error.
+/// Writes a whole (small) file through the rule of [`ecc_sim::output`]: `body` writes into it,
+/// then it is committed (renamed over the path, or flushed to a device or FIFO).
 ///
 /// # Errors
 /// [`CliError::Output`] naming the path.
-pub fn write_atomically<F>(path: &Path, body: F) -> Result<(), CliError>
+pub fn write_output<F>(out: &OutputPath, body: F) -> Result<(), CliError>
 where
-    F: FnOnce(&mut BufWriter<File>) -> io::Result<()>,
+    F: FnOnce(&mut OutputFile) -> io::Result<()>,
 {
-    let tmp = temp_path(path, "tmp");
-    let result = (|| {
-        let file = OpenOptions::new().write(true).create_new(true).open(&tmp)?;
-        let mut w = BufWriter::new(file);
-        body(&mut w)?;
-        let file = w.into_inner().map_err(io::IntoInnerError::into_error)?;
-        file.sync_all()?;
-        drop(file);
-        fs::rename(&tmp, path)
-    })();
-    result.map_err(|e| {
-        let _ = fs::remove_file(&tmp);
-        output_error(path, e.to_string())
-    })
+    let mut f = out
+        .create_interruptible(&mut super::interrupt::interrupted)
+        .map_err(CliError::from)?;
+    body(&mut f).map_err(|e| CliError::Output {
+        path: out.path().to_path_buf(),
+        message: e.to_string(),
+    })?;
+    f.commit().map_err(CliError::from)
 }
 
 /// Whether progress indicators may be drawn: not `--quiet` and stderr is a terminal.
@@ -177,9 +127,9 @@ impl SimProgress {
         self.pb.set_position((p.t * 1e3) as u64);
     }
 
-    /// Whether the bar was drawn (the run took more than a moment).
-    pub fn was_shown(&self) -> bool {
-        !self.pb.is_hidden()
+    /// Runs `f` with the bar hidden (to print a line under it).
+    pub fn suspend<R>(&self, f: impl FnOnce() -> R) -> R {
+        self.pb.suspend(f)
     }
 
     /// Removes the bar.
@@ -209,5 +159,16 @@ pub fn csv_num(w: &mut impl Write, v: f64) -> io::Result<()> {
         w.write_all(if v > 0.0 { b"inf" } else { b"-inf" })
     } else {
         write!(w, "{v}")
+    }
+}
+
+/// A number for messages: as typed for ordinary magnitudes (`3000`, `0.001`), in exponent form
+/// for huge or tiny ones (`1e308`, not a 309-digit number; `1e-300`).
+pub fn fmt_float(v: f64) -> String {
+    let a = v.abs();
+    if v.is_finite() && v != 0.0 && !(1e-4..1e15).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
     }
 }

@@ -2,14 +2,15 @@
 //! log and optionally the time series as CSV.
 
 use super::output::{
-    cell, check_writable, csv_num, progress_enabled, spinner, write_atomically, SimProgress,
+    cell, check_distinct_outputs, check_output, csv_num, fmt_float, progress_enabled, SimProgress,
 };
-use super::{load_scenario, out, CliError, RunArgs};
+use super::{interrupt, load_scenario, out, CliError, RunArgs};
 use ecc_core::control::{AnkleRule, AnyController};
 use ecc_core::model::compass::CompassModel;
-use ecc_sim::log::{write_result, LogMeta};
-use ecc_sim::record::{SimResult, StepSummary, TimeSeries};
-use ecc_sim::run::simulate_with_progress;
+use ecc_sim::log::{LogMeta, LogOptions, McapLogger, SampleRecord};
+use ecc_sim::output::{OutputFile, OutputKind, OutputPath};
+use ecc_sim::record::{StepEvent, StepSummary};
+use ecc_sim::run::{run_observed, Flow, Progress, RunEnd, RunObserver, Sample};
 use ecc_sim::scenario::Scenario;
 use std::io::{self, Write};
 use std::path::PathBuf;
@@ -92,6 +93,71 @@ fn configured(a: &RunArgs) -> Result<Scenario, CliError> {
     Ok(sc)
 }
 
+/// What `run` streams to while simulating: the MCAP log, the CSV rows, the per-step table on
+/// stdout, the progress bar, and the interrupt poll. Nothing of the run is kept but the last
+/// step (for the summary line) and the counts.
+struct Streams<'w, W: Write> {
+    log: Option<McapLogger<OutputFile>>,
+    csv: Option<OutputFile>,
+    rows: u64,
+    table: &'w mut W,
+    model: CompassModel,
+    bar: &'w SimProgress,
+    last_step: Option<StepSummary>,
+    failed: Option<CliError>,
+}
+
+impl<W: Write> Streams<'_, W> {
+    fn fail(&mut self, e: CliError) -> Flow {
+        self.failed.get_or_insert(e);
+        Flow::Stop
+    }
+}
+
+impl<W: Write> RunObserver for Streams<'_, W> {
+    fn sample(&mut self, s: &Sample) -> Flow {
+        if let Some(log) = &mut self.log {
+            if let Err(e) = log.stream_sample(&SampleRecord::from(s)) {
+                return self.fail(CliError::Log(e));
+            }
+        }
+        if let Some(f) = &mut self.csv {
+            if let Err(e) = write_csv_row(f, s) {
+                let path = f.path().to_path_buf();
+                return self.fail(CliError::Output {
+                    path,
+                    message: e.to_string(),
+                });
+            }
+            self.rows += 1;
+        }
+        Flow::Continue
+    }
+    fn event(&mut self, e: &StepEvent) -> Flow {
+        if let Some(log) = &mut self.log {
+            log.stream_event(e);
+        }
+        Flow::Continue
+    }
+    fn step(&mut self, s: &StepSummary) -> Flow {
+        if let Some(log) = &mut self.log {
+            log.stream_step(s);
+        }
+        let (table, model) = (&mut *self.table, &self.model);
+        self.bar.suspend(|| print_step_row(table, model, s));
+        self.last_step = Some(*s);
+        Flow::Continue
+    }
+    fn progress(&mut self, p: &Progress) -> Flow {
+        self.bar.update(p);
+        if interrupt::interrupted() {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        }
+    }
+}
+
 /// `ecc-sim run`.
 pub fn run(a: &RunArgs, w: &mut impl Write) -> Result<(), CliError> {
     if let Some(sc) = ecc_sim::kneed::KneedScenario::named(&a.scenario) {
@@ -107,67 +173,174 @@ pub fn run(a: &RunArgs, w: &mut impl Write) -> Result<(), CliError> {
                 .unwrap_or_else(|| PathBuf::from(format!("{}.mcap", file_stem_of(&sc.name)))),
         )
     };
-    // Check the outputs first, so a bad path fails before a long run.
-    for p in log_path.iter().chain(a.csv.iter()) {
-        check_writable(p)?;
-    }
+    // Decide the outputs first, so a bad path fails before a long run.
+    let log_out = log_path.as_deref().map(check_output).transpose()?;
+    let csv_out = a.csv.as_deref().map(check_output).transpose()?;
+    check_distinct_outputs(&[(log_out.as_ref(), "--out"), (csv_out.as_ref(), "--csv")])?;
 
     print_header(w, &sc);
+    print_steps_header(w);
+    // Open the outputs (a FIFO waits here for its reader; Ctrl-C ends the wait).
+    let log = match &log_out {
+        Some(o) => {
+            let f = o.create_interruptible(&mut interrupt::interrupted)?;
+            Some(McapLogger::on_output(
+                f,
+                &log_meta(&sc),
+                Some(&sc.model),
+                LogOptions::default(),
+            )?)
+        }
+        None => None,
+    };
+    let csv = match &csv_out {
+        Some(o) => {
+            let mut f = o.create_interruptible(&mut interrupt::interrupted)?;
+            writeln!(f, "{CSV_HEADER}").map_err(|e| CliError::Output {
+                path: o.path().to_path_buf(),
+                message: e.to_string(),
+            })?;
+            Some(f)
+        }
+        None => None,
+    };
+
     // A bar of simulated time, drawn only once the run has taken more than a moment.
     let show = progress_enabled(a.quiet);
     let bar = SimProgress::new(show, sc.sim.duration, format!("simulating `{}`", sc.name));
     let started = std::time::Instant::now();
-    let result = simulate_with_progress(&sc.model, &sc.sim, sc.controller, &sc.x0, &mut |p| bar.update(&p));
-    let wall = started.elapsed();
-    let long_run = bar.was_shown();
+    let mut streams = Streams {
+        log,
+        csv,
+        rows: 0,
+        table: w,
+        model: sc.model,
+        bar: &bar,
+        last_step: None,
+        failed: None,
+    };
+    let end = run_observed(&sc.model, &sc.sim, sc.controller, &sc.x0, &mut streams);
     bar.finish();
-    let result = result.map_err(|err| CliError::Param {
+    let end = end.map_err(|err| CliError::Param {
         context: "scenario",
         err,
     })?;
-    // Writing the outputs of a run that took more than a moment takes a moment too.
-    let writes = log_path.is_some() || a.csv.is_some();
-    let pb = spinner(long_run && writes, "writing outputs".into());
-    pb.suspend(|| print_summary(w, &sc, &result, wall));
+    let Streams {
+        log,
+        csv,
+        rows,
+        table: w,
+        last_step,
+        failed,
+        ..
+    } = streams;
+    if let Some(e) = failed {
+        // Dropping the outputs removes their temporary files.
+        return Err(e);
+    }
+    if end.stopped {
+        return Err(interrupted(
+            &sc,
+            &end,
+            log,
+            csv,
+            log_out.as_ref(),
+            csv_out.as_ref(),
+        ));
+    }
+    if last_step.is_none() {
+        out!(w, "   (no completed step)");
+    }
+    let wall = started.elapsed();
+    print_summary(w, &sc, &end, last_step.as_ref(), wall);
 
-    let written = (|| {
-        if let Some(p) = &log_path {
-            pb.set_message(format!("writing {}", p.display()));
-            write_result(p, &log_meta(&sc, &result), &sc.model, &result)?;
-            pb.suspend(|| out!(w, "wrote log {}", p.display()));
-        }
-        if let Some(p) = &a.csv {
-            pb.set_message(format!("writing {}", p.display()));
-            write_atomically(p, |f| write_csv(f, &result.series))?;
-            pb.suspend(|| {
-                out!(
-                    w,
-                    "wrote time series {} ({} rows)",
-                    p.display(),
-                    result.series.len()
-                )
-            });
-        }
-        Ok(())
-    })();
-    pb.finish_and_clear();
-    written
+    if let (Some(mut log), Some(o)) = (log, &log_out) {
+        log.stream_end(end.t_final, &end.outcome, &end.x_final, end.rk4_steps)?;
+        log.write_metadata("ecc.result", &[("outcome".to_owned(), end.outcome.to_string())])?;
+        log.finish()?.commit()?;
+        out!(w, "wrote log {}", o.path().display());
+    }
+    if let (Some(f), Some(o)) = (csv, &csv_out) {
+        f.commit()?;
+        out!(w, "wrote time series {} ({} rows)", o.path().display(), rows);
+    }
+    Ok(())
 }
 
-fn print_summary(w: &mut impl Write, sc: &Scenario, result: &SimResult, wall: std::time::Duration) {
-    print_steps(w, &sc.model, &result.steps);
+/// What an interrupted run keeps: a temporary file is removed (the path keeps what it had); a
+/// device or FIFO has had the run so far, so its MCAP log is ended properly (an `interrupted`
+/// outcome) for its reader.
+fn interrupted(
+    sc: &Scenario,
+    end: &RunEnd,
+    log: Option<McapLogger<OutputFile>>,
+    csv: Option<OutputFile>,
+    log_out: Option<&OutputPath>,
+    csv_out: Option<&OutputPath>,
+) -> CliError {
+    let signal = interrupt::received().unwrap_or(interrupt::Signal::Int);
+    let at = format!(
+        "stopped at t = {} s of {} s ({} steps)",
+        fmt_float(end.t_final),
+        fmt_float(sc.sim.duration),
+        end.heel_strikes
+    );
+    let mut kept = Vec::new();
+    for (out, what) in [(log_out, "log"), (csv_out, "time series")] {
+        let Some(o) = out else { continue };
+        let p = o.path().display();
+        kept.push(match (o.kind(), o.path().exists()) {
+            (OutputKind::WriteThrough, _) => format!("{what} `{p}` received the run up to the stop"),
+            (OutputKind::Atomic, true) => format!("{what} `{p}` left as it was"),
+            (OutputKind::Atomic, false) => format!("{what} `{p}` not created"),
+        });
+    }
+    if let Some(mut log) = log {
+        if log_out.is_some_and(|o| o.kind() == OutputKind::WriteThrough) {
+            let desc = format!(
+                "interrupted by {} at t = {} s",
+                signal.describe(),
+                fmt_float(end.t_final)
+            );
+            let _ = log
+                .stream_interrupted(end.t_final, signal.code(), &desc, &end.x_final, end.rk4_steps)
+                .and_then(|()| log.finish())
+                .map(|f| f.commit());
+        }
+        // Otherwise dropped: the temporary file goes with it.
+    }
+    if let Some(f) = csv {
+        if f.is_write_through() {
+            let _ = f.commit();
+        }
+    }
+    let message = if kept.is_empty() {
+        format!("{at}; nothing was written")
+    } else {
+        format!("{at}; no temporary file left: {}", kept.join(", "))
+    };
+    CliError::Interrupted { signal, message }
+}
+
+fn print_summary(
+    w: &mut impl Write,
+    sc: &Scenario,
+    end: &RunEnd,
+    last: Option<&StepSummary>,
+    wall: std::time::Duration,
+) {
     out!(w, "");
-    out!(w, "outcome: {}", result.outcome);
+    out!(w, "outcome: {}", end.outcome);
     out!(
         w,
         "simulated {:.3} s in {:.3} s ({} RK4 steps, {} events, {} samples recorded)",
-        result.t_final,
+        end.t_final,
         wall.as_secs_f64(),
-        result.rk4_steps,
-        result.events.len(),
-        result.series.len()
+        end.rk4_steps,
+        end.events,
+        end.samples
     );
-    if let Some(last) = result.steps.last() {
+    if let Some(last) = last {
         out!(
             w,
             "last step: period {:.4} s, length {:.4} m, speed {:.4} m/s, E just after impact {:.4} J",
@@ -179,7 +352,7 @@ fn print_summary(w: &mut impl Write, sc: &Scenario, result: &SimResult, wall: st
     }
 }
 
-fn log_meta(sc: &Scenario, r: &SimResult) -> LogMeta {
+fn log_meta(sc: &Scenario) -> LogMeta {
     let x = &sc.x0;
     LogMeta::new(sc.name.clone(), controller_text(&sc.controller))
         .with_param("description", &sc.description)
@@ -189,7 +362,6 @@ fn log_meta(sc: &Scenario, r: &SimResult) -> LogMeta {
         .with_param("record_every", sc.sim.record_every)
         .with_param("x0.theta", format!("[{}, {}]", x.theta[0], x.theta[1]))
         .with_param("x0.dtheta", format!("[{}, {}]", x.dtheta[0], x.dtheta[1]))
-        .with_param("outcome", r.outcome)
         .with_param("tool", concat!("ecc-sim ", env!("CARGO_PKG_VERSION")))
 }
 
@@ -240,9 +412,10 @@ fn print_header(w: &mut impl Write, sc: &Scenario) {
     out!(w, "");
 }
 
-/// The per-step table. `t` is the time of the step's heel strike, `E_in` the work the actuators
-/// put in, `CoT` the cost of transport, `E+` the energy just after the heel strike.
-fn print_steps(w: &mut impl Write, model: &CompassModel, steps: &[StepSummary]) {
+/// The per-step table's header. Rows ([`print_step_row`]) come as the steps complete: `t` is
+/// the time of the step's heel strike, `E_in` the work the actuators put in, `CoT` the cost of
+/// transport, `E+` the energy just after the heel strike.
+fn print_steps_header(w: &mut impl Write) {
     out!(
         w,
         "{:>4} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8}",
@@ -275,55 +448,50 @@ fn print_steps(w: &mut impl Write, model: &CompassModel, steps: &[StepSummary]) 
         "[m]",
         ""
     );
-    for s in steps {
-        out!(
-            w,
-            "{:>4} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8}",
-            s.index + 1,
-            cell(s.t_start + s.period, 4),
-            cell(s.period, 4),
-            cell(s.length, 4),
-            cell(s.speed, 4),
-            cell(s.energy_input, 4),
-            cell(s.cost_of_transport, 4),
-            cell(s.max_abs_u1, 4),
-            cell(s.max_abs_u2, 4),
-            cell(s.zmp_range[0], 4),
-            cell(s.zmp_range[1], 4),
-            cell(model.energy(&s.post_impact), 4)
-        );
-    }
-    if steps.is_empty() {
-        out!(w, "   (no completed step)");
-    }
 }
 
-/// Writes the time series as CSV with [`CSV_HEADER`].
-pub fn write_csv(w: &mut impl Write, ts: &TimeSeries) -> io::Result<()> {
-    writeln!(w, "{CSV_HEADER}")?;
-    for i in 0..ts.len() {
-        for v in [
-            ts.t[i],
-            ts.theta[i][0],
-            ts.theta[i][1],
-            ts.dtheta[i][0],
-            ts.dtheta[i][1],
-            ts.u[i][0],
-            ts.u[i][1],
-            ts.energy[i],
-            ts.virtual_energy[i],
-            ts.zmp[i],
-            ts.r_n[i],
-            ts.r_t[i],
-        ] {
-            csv_num(w, v)?;
-            w.write_all(b",")?;
-        }
-        write!(w, "{},{},{},", ts.mode[i], ts.status[i], ts.step[i])?;
-        csv_num(w, ts.stance_foot[i][0])?;
+/// One row of the per-step table.
+fn print_step_row(w: &mut impl Write, model: &CompassModel, s: &StepSummary) {
+    out!(
+        w,
+        "{:>4} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8}",
+        s.index + 1,
+        cell(s.t_start + s.period, 4),
+        cell(s.period, 4),
+        cell(s.length, 4),
+        cell(s.speed, 4),
+        cell(s.energy_input, 4),
+        cell(s.cost_of_transport, 4),
+        cell(s.max_abs_u1, 4),
+        cell(s.max_abs_u2, 4),
+        cell(s.zmp_range[0], 4),
+        cell(s.zmp_range[1], 4),
+        cell(model.energy(&s.post_impact), 4)
+    );
+}
+
+/// Writes one CSV row of the time series (columns of [`CSV_HEADER`]).
+fn write_csv_row(w: &mut impl Write, s: &Sample) -> io::Result<()> {
+    for v in [
+        s.t,
+        s.theta[0],
+        s.theta[1],
+        s.dtheta[0],
+        s.dtheta[1],
+        s.u[0],
+        s.u[1],
+        s.energy,
+        s.virtual_energy,
+        s.zmp,
+        s.r_n,
+        s.r_t,
+    ] {
+        csv_num(w, v)?;
         w.write_all(b",")?;
-        csv_num(w, ts.stance_foot[i][1])?;
-        w.write_all(b"\n")?;
     }
-    Ok(())
+    write!(w, "{},{},{},", s.mode, s.status, s.step)?;
+    csv_num(w, s.stance_foot[0])?;
+    w.write_all(b",")?;
+    csv_num(w, s.stance_foot[1])?;
+    w.write_all(b"\n")
 }

@@ -43,6 +43,30 @@ pub enum LogError {
     InvalidInput(&'static str),
     /// [`crate::log::McapLogger::log_json`] on one of the fixed topics.
     ReservedTopic(String),
+    /// Two outputs of one run name the same file ([`crate::output::check_distinct`]).
+    Output(crate::output::OutputError),
+}
+
+impl From<crate::output::OutputError> for LogError {
+    /// A path without a file name is [`LogError::InvalidPath`], a refused path or a failed
+    /// write [`LogError::Io`] (with the I/O error kind), two outputs on one file
+    /// [`LogError::Output`].
+    fn from(e: crate::output::OutputError) -> Self {
+        use crate::output::OutputError as O;
+        match e {
+            O::NoFileName { path } => LogError::InvalidPath {
+                path,
+                reason: "it does not end in a file name",
+            },
+            O::Refused { path, reason, kind } => LogError::Io {
+                op: "write",
+                path,
+                source: io::Error::new(kind, reason),
+            },
+            O::Io { op, path, source } => LogError::Io { op, path, source },
+            other @ O::SameFile { .. } => LogError::Output(other),
+        }
+    }
 }
 
 impl LogError {
@@ -85,6 +109,7 @@ impl fmt::Display for LogError {
             LogError::ReservedTopic(t) => {
                 write!(f, "topic `{t}` is one of the fixed channels; use another name")
             }
+            LogError::Output(e) => write!(f, "{e}"),
         }
     }
 }
@@ -95,6 +120,7 @@ impl std::error::Error for LogError {
             LogError::Io { source, .. } => Some(source),
             LogError::Mcap { source, .. } => Some(source),
             LogError::Json { source, .. } => Some(source),
+            LogError::Output(e) => e.source(),
             _ => None,
         }
     }

@@ -1,13 +1,12 @@
-//! Writing a whole [`SimResult`] to a file, atomically.
+//! Writing logs to files by the rule of [`crate::output`]: atomically over a new name or a
+//! regular file, through to a device or FIFO, never over a directory.
 
 use super::error::LogError;
 use super::logger::{series_is_consistent, LogMeta, LogOptions, McapLogger};
+use crate::output::{OutputFile, OutputPath};
 use crate::record::SimResult;
 use ecc_core::model::compass::CompassModel;
-use std::fs::{self, File, OpenOptions};
-use std::io::BufWriter;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::path::Path;
 
 /// Writes `result` to `path` as MCAP with [`LogOptions::default`] (see [`write_result_with`]).
 ///
@@ -23,15 +22,15 @@ pub fn write_result(
 }
 
 /// Writes `result` to `path` as MCAP ([`McapLogger::log_result`]), never leaving a half-written
-/// file: the log goes to a hidden temporary file in the same directory (`.<name>.tmp-<pid>-<n>`),
-/// which is flushed, synced and renamed over `path` on success and removed on any error. An
-/// existing file at `path` is replaced.
+/// file nor replacing anything but a regular file ([`crate::output`]): a new name or a regular
+/// file gets a hidden temporary file in the same directory, flushed, synced and renamed over
+/// `path` on success and removed on any error; a character device or FIFO is written through.
 ///
 /// # Errors
 /// [`LogError::InvalidPath`] when `path` has no file name; [`LogError::InvalidInput`] for a
-/// time series whose columns differ in length; [`LogError::Io`] (with the path) when the
-/// temporary file cannot be created, written or renamed; [`LogError::Mcap`] when the MCAP writer
-/// fails.
+/// time series whose columns differ in length; [`LogError::Io`] (with the path) when the path is
+/// refused (a directory, a missing directory, …) or the file cannot be created, written or
+/// renamed; [`LogError::Mcap`] when the MCAP writer fails.
 pub fn write_result_with(
     path: &Path,
     meta: &LogMeta,
@@ -42,73 +41,29 @@ pub fn write_result_with(
     if !series_is_consistent(&result.series) {
         return Err(LogError::InvalidInput("time-series columns differ in length"));
     }
-    write_atomically(path, |w| {
-        let mut log = McapLogger::with_options(w, meta, Some(model), *opts)?;
-        log.log_result(result)?;
-        log.finish()
-    })
+    let out = OutputPath::check(path)?;
+    write_log(&out, meta, Some(model), *opts, |log| log.log_result(result))
 }
 
-/// Removes the temporary file when dropped, unless disarmed.
-struct TempFile(Option<PathBuf>);
-
-impl Drop for TempFile {
-    fn drop(&mut self) {
-        if let Some(p) = self.0.take() {
-            let _ = fs::remove_file(p);
-        }
-    }
-}
-
-/// Runs `f` on a buffered temporary file next to `path`, then flushes, syncs and renames it to
-/// `path`; on any error the temporary file is removed and `path` is untouched. `f` gets the
-/// writer and must give it back when done (the hardware loop streams a whole run through it).
+/// Writes one MCAP log to a checked output: opens it ([`OutputPath::create`]), hands `body` a
+/// logger on it, finishes the log and commits the file. On an error (or a panic, or an
+/// interrupt that makes `body` return an error) a temporary file is removed and the path is
+/// untouched; a device or FIFO keeps what was written.
 ///
 /// # Errors
-/// As [`write_result_with`], plus whatever `f` returns.
-pub fn write_atomically<F>(path: &Path, f: F) -> Result<(), LogError>
-where
-    F: FnOnce(BufWriter<File>) -> Result<BufWriter<File>, LogError>,
-{
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let name = path.file_name().ok_or_else(|| LogError::InvalidPath {
-        path: path.to_path_buf(),
-        reason: "it does not end in a file name",
-    })?;
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    let mut tmp_name = std::ffi::OsString::from(".");
-    tmp_name.push(name);
-    tmp_name.push(format!(
-        ".tmp-{}-{}",
-        std::process::id(),
-        COUNTER.fetch_add(1, Ordering::Relaxed)
-    ));
-    let tmp = dir.join(tmp_name);
-    let io_err = |op: &'static str| {
-        move |source| LogError::Io {
-            op,
-            path: path.to_path_buf(),
-            source,
-        }
-    };
-
-    let file = OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&tmp)
-        .map_err(io_err("create the temporary file for"))?;
-    let mut guard = TempFile(Some(tmp.clone()));
-
-    let w = f(BufWriter::new(file)).map_err(|e| e.with_path(path))?;
-    let file = w
-        .into_inner()
-        .map_err(|e| io_err("write the temporary file for")(e.into_error()))?;
-    file.sync_all().map_err(io_err("sync the temporary file for"))?;
-    drop(file);
-    fs::rename(&tmp, path).map_err(io_err("rename the temporary file to"))?;
-    guard.0 = None;
-    Ok(())
+/// `body`'s error, or [`LogError`] from opening, finishing or committing (with the path).
+pub fn write_log<T>(
+    out: &OutputPath,
+    meta: &LogMeta,
+    model: Option<&CompassModel>,
+    opts: LogOptions,
+    body: impl FnOnce(&mut McapLogger<OutputFile>) -> Result<T, LogError>,
+) -> Result<T, LogError> {
+    let path = out.path();
+    let file = out.create()?;
+    let mut log = McapLogger::on_output(file, meta, model, opts).map_err(|e| e.with_path(path))?;
+    let value = body(&mut log).map_err(|e| e.with_path(path))?;
+    let file = log.finish().map_err(|e| e.with_path(path))?;
+    file.commit()?;
+    Ok(value)
 }

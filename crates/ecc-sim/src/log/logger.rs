@@ -14,7 +14,7 @@ use ecc_core::params::CompassParams;
 use ecc_core::state::CompassState;
 use serde::Serialize;
 use serde_json::Value;
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::io::{Seek, Write};
 
 /// What a log describes, written as MCAP metadata records: `ecc.run` (`scenario`, `controller`,
@@ -182,6 +182,36 @@ pub struct McapLogger<W: Write + Seek> {
     /// Samples until the next stick figure (0: draw on this one).
     scene_countdown: u32,
     last_ns: u64,
+    stream: Stream,
+}
+
+/// What [`McapLogger::stream_sample`] and friends hold back to write a run in
+/// [`McapLogger::log_result`]'s order while it runs: the latest sample (the last one of a run
+/// always gets a stick figure, and only the end says which is last) and the events and steps
+/// not yet due (each waits for the first sample not earlier than it; a handful at most).
+#[derive(Debug, Default)]
+struct Stream {
+    pending: Option<SampleRecord>,
+    events: VecDeque<StepEvent>,
+    steps: VecDeque<StepSummary>,
+    heel_strikes: u64,
+}
+
+impl McapLogger<crate::output::OutputFile> {
+    /// On an output file ([`crate::output::OutputPath::create`]); seeks only when the file can
+    /// (not on a device or FIFO).
+    ///
+    /// # Errors
+    /// As [`McapLogger::with_options`].
+    pub fn on_output(
+        w: crate::output::OutputFile,
+        meta: &LogMeta,
+        model: Option<&CompassModel>,
+        opts: LogOptions,
+    ) -> Result<Self, LogError> {
+        let seekable = w.is_seekable();
+        Self::build(w, meta, model, opts, seekable)
+    }
 }
 
 impl<W: Write + Seek> McapLogger<W> {
@@ -203,11 +233,24 @@ impl<W: Write + Seek> McapLogger<W> {
         model: Option<&CompassModel>,
         opts: LogOptions,
     ) -> Result<Self, LogError> {
+        Self::build(w, meta, model, opts, true)
+    }
+
+    fn build(
+        w: W,
+        meta: &LogMeta,
+        model: Option<&CompassModel>,
+        opts: LogOptions,
+        seekable: bool,
+    ) -> Result<Self, LogError> {
         let library = concat!("ecc-sim ", env!("CARGO_PKG_VERSION"));
+        // A device or FIFO cannot seek back to a chunk's header: each chunk is then assembled
+        // in memory (at most the 1 MiB chunk size) and written whole.
         let mut w = mcap::WriteOptions::new()
             .compression(opts.compress.then_some(mcap::Compression::Zstd))
             .compression_threads(0)
             .library(library)
+            .disable_seeking(!seekable)
             .create(w)?;
 
         let mut run = BTreeMap::new();
@@ -256,12 +299,35 @@ impl<W: Write + Seek> McapLogger<W> {
             samples: 0,
             scene_countdown: 0,
             last_ns: opts.start_time_ns,
+            stream: Stream::default(),
         })
     }
 
     /// The options in use.
     pub fn options(&self) -> &LogOptions {
         &self.opts
+    }
+
+    /// Writes one more metadata record (MCAP allows them anywhere in the data section): a
+    /// streamed run writes what is known only at its end, e.g. `ecc.result` with the outcome.
+    ///
+    /// # Errors
+    /// [`LogError::Mcap`] when the writer fails.
+    pub fn write_metadata(&mut self, name: &str, pairs: &[(String, String)]) -> Result<(), LogError> {
+        self.w.write_metadata(&mcap::records::Metadata {
+            name: name.to_owned(),
+            metadata: pairs.iter().cloned().collect(),
+        })?;
+        Ok(())
+    }
+
+    /// Flushes the writer (the current chunk stays open until it fills or the log finishes).
+    ///
+    /// # Errors
+    /// [`LogError::Mcap`] when the underlying writer fails.
+    pub fn flush(&mut self) -> Result<(), LogError> {
+        self.w.flush()?;
+        Ok(())
     }
 
     /// Samples logged so far.
@@ -502,7 +568,8 @@ impl<W: Write + Seek> McapLogger<W> {
 
     /// Logs a whole run in time order: every sample (the stick figure decimated, and always on
     /// the last sample), each event before the sample at its time, each step summary at its end,
-    /// then the outcome with the final state and the number of integration steps.
+    /// then the outcome with the final state and the number of integration steps. The same
+    /// bytes as streaming the run ([`stream_sample`](Self::stream_sample), …).
     ///
     /// # Errors
     /// [`LogError::InvalidInput`] when the time-series columns differ in length (nothing is
@@ -512,41 +579,134 @@ impl<W: Write + Seek> McapLogger<W> {
         if !series_is_consistent(ts) {
             return Err(LogError::InvalidInput("time-series columns differ in length"));
         }
-        let n = ts.len();
-        let (mut ei, mut si) = (0, 0);
-        for i in 0..n {
+        for e in &r.events {
+            self.stream_event(e);
+        }
+        for s in &r.steps {
+            self.stream_step(s);
+        }
+        for i in 0..ts.len() {
             let s = SampleRecord::from_series(ts, i)
                 .ok_or(LogError::InvalidInput("time-series columns differ in length"))?;
-            // Everything not later than the sample; a NaN time compares as "not later", so it
-            // is logged now rather than never.
-            let not_later = |t: f64| t.partial_cmp(&s.t) != Some(core::cmp::Ordering::Greater);
-            while ei < r.events.len() && not_later(r.events[ei].t) {
-                self.log_event(&r.events[ei])?;
-                ei += 1;
-            }
-            while si < r.steps.len() && not_later(r.steps[si].t_start + r.steps[si].period) {
-                self.log_step(&r.steps[si])?;
-                si += 1;
-            }
-            self.log_sample_inner(&s, i + 1 == n)?;
+            self.stream_sample(&s)?;
         }
-        for e in &r.events[ei..] {
-            self.log_event(e)?;
+        self.stream_end(r.t_final, &r.outcome, &r.x_final, r.rk4_steps)
+    }
+
+    /// Streams one event of a run being written as it runs (see
+    /// [`stream_sample`](Self::stream_sample)): it is written before the first sample not
+    /// earlier than it.
+    pub fn stream_event(&mut self, e: &StepEvent) {
+        if e.kind == EventKind::HeelStrike {
+            self.stream.heel_strikes += 1;
         }
-        for s in &r.steps[si..] {
-            self.log_step(s)?;
+        self.stream.events.push_back(*e);
+    }
+
+    /// Streams one step summary: written, stamped at its end, before the first sample not
+    /// earlier than its end.
+    pub fn stream_step(&mut self, s: &StepSummary) {
+        self.stream.steps.push_back(*s);
+    }
+
+    /// Streams one sample of a run being written as it runs, in the order of
+    /// [`log_result`](Self::log_result) (the samples, events and steps of a run may come
+    /// interleaved in any order that keeps each kind in time order, as
+    /// [`crate::run::RunObserver`] calls come). The sample is held until the next one (or
+    /// [`stream_end`](Self::stream_end)), so that the run's last sample gets a stick figure.
+    ///
+    /// # Errors
+    /// [`LogError::Mcap`] when the writer fails.
+    pub fn stream_sample(&mut self, s: &SampleRecord) -> Result<(), LogError> {
+        if let Some(p) = self.stream.pending.replace(*s) {
+            self.flush_due(p.t)?;
+            self.log_sample_inner(&p, false)?;
         }
-        let mut msg = outcome_msg(r.t_final, &r.outcome);
-        let heel_strikes = r
-            .events
-            .iter()
-            .filter(|e| e.kind == EventKind::HeelStrike)
-            .count();
-        msg.steps = msg.steps.or(u32::try_from(heel_strikes).ok());
-        msg.x_final = Some(state_msg(&r.x_final));
-        msg.rk4_steps = Some(r.rk4_steps);
-        let ns = self.stamp(r.t_final);
+        Ok(())
+    }
+
+    /// Ends a streamed run: the held sample (with a stick figure), the events and steps still
+    /// held, and the outcome with the final state and the number of integration steps.
+    ///
+    /// # Errors
+    /// [`LogError::Mcap`] when the writer fails.
+    pub fn stream_end(
+        &mut self,
+        t_final: f64,
+        outcome: &Outcome,
+        x_final: &CompassState,
+        rk4_steps: u64,
+    ) -> Result<(), LogError> {
+        let msg = outcome_msg(t_final, outcome);
+        self.stream_end_with(t_final, msg, x_final, rk4_steps)
+    }
+
+    /// [`stream_end`](Self::stream_end) for a run stopped by an interrupt before its end: the
+    /// outcome's `kind` is `"interrupted"`, `walking` false, `reason` and `description` as given
+    /// (`"sigint"`, `"interrupted by Ctrl-C (SIGINT) at t = 12.3 s"`).
+    ///
+    /// # Errors
+    /// [`LogError::Mcap`] when the writer fails.
+    pub fn stream_interrupted(
+        &mut self,
+        t_final: f64,
+        reason: &'static str,
+        description: &str,
+        x_final: &CompassState,
+        rk4_steps: u64,
+    ) -> Result<(), LogError> {
+        let mut msg = outcome_msg(t_final, &Outcome::Walking { steps: 0 });
+        msg.kind = "interrupted";
+        msg.walking = false;
+        msg.steps = None;
+        msg.reason = Some(reason);
+        msg.description = description.to_owned();
+        self.stream_end_with(t_final, msg, x_final, rk4_steps)
+    }
+
+    fn stream_end_with(
+        &mut self,
+        t_final: f64,
+        mut msg: OutcomeMsg,
+        x_final: &CompassState,
+        rk4_steps: u64,
+    ) -> Result<(), LogError> {
+        if let Some(p) = self.stream.pending.take() {
+            self.flush_due(p.t)?;
+            self.log_sample_inner(&p, true)?;
+        }
+        while let Some(e) = self.stream.events.pop_front() {
+            self.log_event(&e)?;
+        }
+        while let Some(s) = self.stream.steps.pop_front() {
+            self.log_step(&s)?;
+        }
+        msg.steps = msg.steps.or(u32::try_from(self.stream.heel_strikes).ok());
+        msg.x_final = Some(state_msg(x_final));
+        msg.rk4_steps = Some(rk4_steps);
+        let ns = self.stamp(t_final);
         self.emit(Topic::Outcome, ns, &msg)
+    }
+
+    /// Writes the held events and steps not later than `t`. A NaN time compares as "not
+    /// later", so it is written now rather than never.
+    fn flush_due(&mut self, t: f64) -> Result<(), LogError> {
+        let not_later = |x: f64| x.partial_cmp(&t) != Some(core::cmp::Ordering::Greater);
+        while let Some(e) = self.stream.events.front().copied() {
+            if !not_later(e.t) {
+                break;
+            }
+            self.stream.events.pop_front();
+            self.log_event(&e)?;
+        }
+        while let Some(s) = self.stream.steps.front().copied() {
+            if !not_later(s.t_start + s.period) {
+                break;
+            }
+            self.stream.steps.pop_front();
+            self.log_step(&s)?;
+        }
+        Ok(())
     }
 
     /// Writes the summary section and returns the underlying writer.

@@ -2,7 +2,8 @@
 //!
 //! One wire format ([`schema`]) for the simulator and the 1 ms hardware loop; one incremental
 //! writer ([`McapLogger`]) that takes plain values ([`SampleRecord`]); and
-//! [`write_result`], which writes a whole [`crate::SimResult`] to a file atomically.
+//! [`write_result`], which writes a whole [`crate::SimResult`] to a file by the rule of
+//! [`crate::output`] (atomically, or through to a device or FIFO, never over a directory).
 //!
 //! | topic | schema | when |
 //! |---|---|---|
@@ -43,10 +44,12 @@ mod error;
 mod figure;
 mod file;
 mod logger;
+mod observer;
 pub mod schema;
 
 pub use error::LogError;
 pub use figure::{HIP_FRAME, STANCE_FOOT_FRAME, WORLD_FRAME};
-pub use file::{write_atomically, write_result, write_result_with};
+pub use file::{write_log, write_result, write_result_with};
 pub use logger::{LogMeta, LogOptions, McapLogger, SampleRecord};
+pub use observer::LogObserver;
 pub use schema::Topic;

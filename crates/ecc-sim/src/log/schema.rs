@@ -242,7 +242,7 @@ pub struct StepMsg {
 pub struct OutcomeMsg {
     /// Final time, s.
     pub t: f64,
-    /// `"walking"`, `"fell"` or `"error"`.
+    /// `"walking"`, `"fell"`, `"error"`, or `"interrupted"` for a streamed run stopped by a signal.
     pub kind: &'static str,
     /// Whether the walker was still walking.
     pub walking: bool,

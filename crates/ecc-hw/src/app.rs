@@ -610,6 +610,9 @@ pub fn execute(cfg: &AppConfig, stop: Arc<AtomicBool>) -> Result<Outcome, SetupE
         .log
         .clone()
         .unwrap_or_else(|| PathBuf::from("ecc-controller.mcap"));
+    if !cfg.no_log {
+        crate::hwlog::check_path(&log_path).map_err(|e| err(format!("log: {e}")))?;
+    }
     let log = LogTarget {
         enabled: !cfg.no_log,
         path: &log_path,
@@ -908,7 +911,8 @@ pub fn main() -> ExitCode {
         print!("{}", summary(&out));
     }
     let _ = std::io::stdout().flush();
-    if out.report.stop.is_normal() && out.report.disable_error.is_none() {
+    // A log that could not be written is a failure too.
+    if out.report.stop.is_normal() && out.report.disable_error.is_none() && !matches!(out.log, Some(Err(_))) {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)

@@ -14,9 +14,11 @@
 //! | `/faults` | on every tick where something went wrong: `stale` joints and `motor_fault` joints (bit masks), the `bus_error` kind, new `corrupt_frames`, the walker's safety stop; totals by kind in `/loop_report`'s `faults` |
 //! | `/loop_report` | the run's summary (timing percentiles, stop reason), once at the end |
 //!
-//! The file appears at its path only when complete: it is written to a temporary file next to
-//! it and renamed at the end ([`write_atomically`]), so an interrupted run never leaves a
-//! half-written log behind.
+//! The path follows the rule of [`ecc_sim::output`], checked before any device opens
+//! ([`check_path`]): a new name or a regular file appears only when complete (a temporary file
+//! next to it, renamed at the end and removed on any error, so a failed run never leaves a
+//! half-written log behind); a character device or FIFO is written through, never replaced; a
+//! directory or a missing directory is refused up front.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -26,7 +28,8 @@ use std::thread::JoinHandle;
 
 use ecc_core::contact::contact;
 use ecc_core::model::compass::CompassModel;
-use ecc_sim::log::{write_atomically, LogError, LogMeta, LogOptions, McapLogger, SampleRecord};
+use ecc_sim::log::{write_log, LogError, LogMeta, LogOptions, McapLogger, SampleRecord};
+use ecc_sim::output::OutputPath;
 use serde_json::json;
 
 use crate::runner::{LoopReport, TickRecord};
@@ -60,31 +63,25 @@ pub struct LogThread {
     path: PathBuf,
 }
 
+/// Decides, before any device opens, whether a log can be written at `path` (see
+/// [`ecc_sim::output::OutputPath::check`]).
+///
+/// # Errors
+/// [`LogError::InvalidPath`] for a path without a file name; [`LogError::Io`] naming the path
+/// and the reason for a directory, a missing directory, a block device or an unwritable place.
+pub fn check_path(path: &Path) -> Result<OutputPath, LogError> {
+    Ok(OutputPath::check(path)?)
+}
+
 impl LogThread {
-    /// Starts writing `path`. Fails at once — before any motor is enabled — when the directory
-    /// does not exist or the path names no file.
+    /// Starts writing `path`. Fails at once — before any motor is enabled — when the path is
+    /// refused ([`check_path`]).
     ///
     /// # Errors
-    /// [`LogError::InvalidPath`] for a path without a file name or in a missing directory.
+    /// As [`check_path`].
     pub fn spawn(path: &Path, meta: LogMeta, model: CompassModel) -> Result<Self, LogError> {
-        if path.file_name().is_none() {
-            return Err(LogError::InvalidPath {
-                path: path.to_path_buf(),
-                reason: "it does not end in a file name",
-            });
-        }
-        let dir = match path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d,
-            _ => Path::new("."),
-        };
-        if !dir.is_dir() {
-            return Err(LogError::InvalidPath {
-                path: path.to_path_buf(),
-                reason: "its directory does not exist",
-            });
-        }
+        let out = check_path(path)?;
         let (tx, rx) = sync_channel(CHANNEL_CAPACITY);
-        let p = path.to_path_buf();
         let start_time_ns = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map(|d| d.as_nanos() as u64)
@@ -96,15 +93,9 @@ impl LogThread {
         };
         let handle = std::thread::Builder::new()
             .name("ecc-log".into())
-            .spawn(move || {
-                let mut samples = 0;
-                write_atomically(&p, |w| {
-                    let mut log = McapLogger::with_options(w, &meta, Some(&model), opts)?;
-                    samples = drain(&mut log, &model, rx)?;
-                    log.finish()
-                })?;
-                Ok(samples)
-            })
+            // The file is opened here, not before the thread: a FIFO waits for its reader, which
+            // must not hold up the loop.
+            .spawn(move || write_log(&out, &meta, Some(&model), opts, |log| drain(log, &model, rx)))
             .map_err(|source| LogError::Io {
                 op: "start the log thread for",
                 path: path.to_path_buf(),

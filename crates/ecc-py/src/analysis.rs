@@ -3,8 +3,9 @@
 //! Every computation releases the GIL.
 
 use crate::control::PyController;
-use crate::convert::{array1, out_rows, rows, ArrayIn, DTHETA, THETA};
+use crate::convert::{array1, out_rows, rows, ArrayIn, IntArg, DTHETA, THETA};
 use crate::errors::{Error, Result};
+use crate::interrupt::detach_polling;
 use crate::model::PyCompassModel;
 use crate::sim::{scenario_arg, PySimConfig};
 use ecc_core::control::AnyController;
@@ -64,8 +65,9 @@ fn check_poincare(c: &PoincareConfig) -> Result<()> {
 #[pymethods]
 impl PyPoincareConfig {
     #[new]
-    #[pyo3(signature = (sim = None, *, fd_step = 1e-6, tol = 1e-11, max_iter = 30))]
-    fn new(sim: Option<PySimConfig>, fd_step: f64, tol: f64, max_iter: u32) -> Result<Self> {
+    #[pyo3(signature = (sim = None, *, fd_step = 1e-6, tol = 1e-11, max_iter = IntArg::of(30)))]
+    fn new(sim: Option<PySimConfig>, fd_step: f64, tol: f64, max_iter: IntArg) -> Result<Self> {
+        let max_iter = max_iter.to_u32("max_iter")?;
         let c = PoincareConfig {
             sim: sim.map(|s| s.inner).unwrap_or(PoincareConfig::default().sim),
             fd_step,
@@ -135,9 +137,15 @@ fn check_warmup_memory(cfg: &PoincareConfig, n: u32) -> Result<()> {
     })
 }
 
-fn warmup_guess(sc: &Scenario, cfg: &PoincareConfig, n: u32) -> Result<SectionPoint> {
+fn warmup_guess(
+    sc: &Scenario,
+    cfg: &PoincareConfig,
+    n: u32,
+    poll: &mut dyn FnMut() -> bool,
+) -> Result<SectionPoint> {
     check_warmup_memory(cfg, n)?;
-    Ok(poincare::warmup(&sc.model, sc.controller, &cfg.sim, &sc.x0, n)?.guess)
+    let w = poincare::warmup_interruptible(&sc.model, sc.controller, &cfg.sim, &sc.x0, n, poll)?;
+    Ok(w.ok_or(Error::Map(MapError::Interrupted))?.guess)
 }
 
 fn section(what: &str, x: &ArrayIn<'_>) -> Result<SectionPoint> {
@@ -326,7 +334,9 @@ pub fn return_map(
 ) -> Result<PyMapReturn> {
     let (m, c, cfg) = model_args(model, &controller, config)?;
     let x = section("x", &x)?;
-    let r = py.detach(move || poincare::return_map(&m, &c, &cfg, &x))?;
+    let r = detach_polling(py, move |poll| {
+        poincare::return_map_interruptible(&m, &c, &cfg, &x, poll)
+    })??;
     Ok(PyMapReturn {
         x_next: vec3(py, &r.x_next),
         period: r.period,
@@ -362,15 +372,16 @@ pub fn jacobian(
 /// `fixed_point(model, controller, guess)` with a section point `guess` of shape `(3,)`.
 /// Raises `PoincareError` when Newton does not converge or the walker does not return.
 #[pyfunction]
-#[pyo3(signature = (scenario_or_model, controller = None, guess = None, /, *, warmup = 10, config = None))]
+#[pyo3(signature = (scenario_or_model, controller = None, guess = None, /, *, warmup = IntArg::of(10), config = None))]
 pub fn fixed_point(
     py: Python<'_>,
     scenario_or_model: &Bound<'_, PyAny>,
     controller: Option<PyRef<'_, PyController>>,
     guess: Option<ArrayIn<'_>>,
-    warmup: u32,
+    warmup: IntArg,
     config: Option<PyPoincareConfig>,
 ) -> Result<PyFixedPoint> {
+    let warmup = warmup.to_u32("warmup")?;
     let guess = guess.map(|g| section("guess", &g)).transpose()?;
     match scenario_arg(scenario_or_model)? {
         Some(sc) => {
@@ -382,13 +393,19 @@ pub fn fixed_point(
             let cfg = config.map(|c| c.inner).unwrap_or_else(|| scenario_config(&sc));
             check_poincare(&cfg)?;
             let model = sc.model;
-            let fp = py.detach(move || -> Result<FixedPoint> {
+            let fp = detach_polling(py, move |poll| -> Result<FixedPoint> {
                 let g = match guess {
                     Some(g) => g,
-                    None => warmup_guess(&sc, &cfg, warmup)?,
+                    None => warmup_guess(&sc, &cfg, warmup, poll)?,
                 };
-                Ok(poincare::fixed_point(&sc.model, &sc.controller, &cfg, &g)?)
-            })?;
+                Ok(poincare::fixed_point_interruptible(
+                    &sc.model,
+                    &sc.controller,
+                    &cfg,
+                    &g,
+                    poll,
+                )?)
+            })??;
             Ok(PyFixedPoint { inner: fp, model })
         }
         None => {
@@ -400,7 +417,9 @@ pub fn fixed_point(
             let model: PyCompassModel = scenario_or_model.extract().map_err(PyErr::from)?;
             let (m, ctrl) = (model.inner, c.inner);
             let cfg = config.map(|c| c.inner).unwrap_or_default();
-            let fp = py.detach(move || poincare::fixed_point(&m, &ctrl, &cfg, &g))?;
+            let fp = detach_polling(py, move |poll| {
+                poincare::fixed_point_interruptible(&m, &ctrl, &cfg, &g, poll)
+            })??;
             Ok(PyFixedPoint { inner: fp, model: m })
         }
     }
@@ -517,15 +536,16 @@ impl PySweep {
 /// starts Newton from the previous value's fixed point, falling back to a fresh warm-up of
 /// `warmup` steps when that fails. Runs with the GIL released.
 #[pyfunction]
-#[pyo3(signature = (scenario, param, values, /, *, warmup = 10, config = None))]
+#[pyo3(signature = (scenario, param, values, /, *, warmup = IntArg::of(10), config = None))]
 pub fn sweep(
     py: Python<'_>,
     scenario: &Bound<'_, PyAny>,
     param: &str,
     values: ArrayIn<'_>,
-    warmup: u32,
+    warmup: IntArg,
     config: Option<PyPoincareConfig>,
 ) -> Result<PySweep> {
+    let warmup = warmup.to_u32("warmup")?;
     let Some(base) = scenario_arg(scenario)? else {
         return Err(Error::Type(
             "sweep(scenario, param, values): the first argument must be a scenario".into(),
@@ -553,19 +573,24 @@ pub fn sweep(
         check_poincare(c)?;
         check_warmup_memory(c, warmup)?;
     }
-    let results = py.detach(
-        move || -> Result<Vec<std::result::Result<(FixedPoint, f64), MapError>>> {
+    let results = detach_polling(
+        py,
+        move |poll| -> Result<Vec<std::result::Result<(FixedPoint, f64), MapError>>> {
             let mut out = Vec::with_capacity(scenarios.len());
             let mut prev: Option<SectionPoint> = None;
             for (sc, cfg) in scenarios.iter().zip(&cfgs) {
-                let result = poincare::continued_fixed_point(
+                let result = poincare::continued_fixed_point_interruptible(
                     &sc.model,
                     &sc.controller,
                     cfg,
                     &sc.x0,
                     prev.as_ref(),
                     warmup,
+                    poll,
                 )?;
+                if result == Err(MapError::Interrupted) {
+                    return Err(Error::Map(MapError::Interrupted));
+                }
                 let result = result.map(|fp| {
                     let e = sc.model.energy(&state_of_section(&sc.model, &fp.x));
                     (fp, e)
@@ -577,7 +602,8 @@ pub fn sweep(
             }
             Ok(out)
         },
-    )?;
+    )??;
+    crate::interrupt::check(py)?;
     let nan3 = [Complex::new(f64::NAN, f64::NAN); 3];
     let col = |f: &dyn Fn(&FixedPoint, f64) -> f64| -> Py<PyAny> {
         let v: Vec<f64> = results

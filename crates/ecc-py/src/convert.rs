@@ -234,3 +234,90 @@ pub fn freeze<'py, T>(a: Bound<'py, T>) -> PyResult<Bound<'py, PyAny>> {
     a.call_method("setflags", (), Some(&kw))?;
     Ok(a)
 }
+
+/// A Python `int` argument of any size, converted to a Rust integer by name: `-1` or `10**30`
+/// for a count is a `ValueError` naming the argument and its range, not pyo3's bare
+/// `OverflowError` ("out of range integral type conversion attempted"). A non-int is a
+/// `TypeError` (bools and floats included, as for pyo3's own integer arguments).
+#[derive(Debug, Clone)]
+pub struct IntArg(std::result::Result<i128, String>);
+
+impl<'a, 'py> FromPyObject<'a, 'py> for IntArg {
+    type Error = PyErr;
+
+    fn extract(obj: pyo3::Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        use pyo3::types::{PyBool, PyInt};
+        if obj.is_instance_of::<PyBool>() || !obj.is_instance_of::<PyInt>() {
+            return Err(pyo3::exceptions::PyTypeError::new_err(format!(
+                "expected an int, not {}",
+                obj.get_type().name()?
+            )));
+        }
+        Ok(IntArg(match obj.extract::<i128>() {
+            Ok(v) => Ok(v),
+            // Larger than 128 bits: only its size is worth printing.
+            Err(_) => {
+                let digits = obj.str()?.to_string().trim_start_matches('-').len();
+                let sign = if obj.lt(0)? { "-" } else { "" };
+                Err(format!("{sign}an integer of {digits} digits"))
+            }
+        }))
+    }
+}
+
+impl IntArg {
+    /// A default value.
+    pub const fn of(v: i128) -> Self {
+        IntArg(Ok(v))
+    }
+
+    /// The value as `T`, or a `ValueError` naming `name` and the accepted range.
+    ///
+    /// # Errors
+    /// [`Error::Value`] when the value does not fit.
+    pub fn to<T>(&self, name: &str) -> Result<T>
+    where
+        T: TryFrom<i128> + num_bounds::Bounded,
+    {
+        let range = || format!("from {} to {}", T::MIN_TEXT, T::MAX_TEXT);
+        match &self.0 {
+            Ok(v) => T::try_from(*v)
+                .map_err(|_| Error::Value(format!("`{name}` must be an integer {}, not {v}", range()))),
+            Err(what) => Err(Error::Value(format!(
+                "`{name}` must be an integer {}, not {what}",
+                range()
+            ))),
+        }
+    }
+
+    /// [`to`](Self::to) for `u32` (counts: steps, samples, iterations).
+    ///
+    /// # Errors
+    /// As [`to`](Self::to).
+    pub fn to_u32(&self, name: &str) -> Result<u32> {
+        self.to::<u32>(name)
+    }
+}
+
+/// The printed bounds of the integer types [`IntArg`] converts to.
+pub mod num_bounds {
+    /// An integer type's bounds as text.
+    pub trait Bounded {
+        /// The smallest value.
+        const MIN_TEXT: &'static str;
+        /// The largest value.
+        const MAX_TEXT: &'static str;
+    }
+    impl Bounded for u32 {
+        const MIN_TEXT: &'static str = "0";
+        const MAX_TEXT: &'static str = "4294967295";
+    }
+    impl Bounded for u8 {
+        const MIN_TEXT: &'static str = "0";
+        const MAX_TEXT: &'static str = "255";
+    }
+    impl Bounded for usize {
+        const MIN_TEXT: &'static str = "0";
+        const MAX_TEXT: &'static str = "18446744073709551615";
+    }
+}

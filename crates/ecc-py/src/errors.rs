@@ -183,6 +183,7 @@ fn io_error(kind: std::io::ErrorKind, message: String) -> PyErr {
         K::PermissionDenied => PyPermissionError::new_err(message),
         K::AlreadyExists => PyFileExistsError::new_err(message),
         K::IsADirectory => PyIsADirectoryError::new_err(message),
+        K::NotADirectory => pyo3::exceptions::PyNotADirectoryError::new_err(message),
         _ => PyOSError::new_err(message),
     }
 }
@@ -243,12 +244,14 @@ fn to_pyerr<'py>(py: Python<'py>, e: Error) -> PyErr {
                 ],
             )
         }
+        Error::Map(MapError::Interrupted) => pyo3::exceptions::PyKeyboardInterrupt::new_err("interrupted"),
         Error::Map(m) => {
             let (kind, residual, outcome) = match &m {
                 MapError::NoReturn(o) => ("no_return", None, outcome_object(py, o)),
                 MapError::Timeout => ("timeout", None, none()),
                 MapError::NoConvergence { residual } => ("no_convergence", Some(*residual), none()),
                 MapError::Param(_) => ("param", None, none()),
+                MapError::Interrupted => ("interrupted", None, none()),
             };
             with_attrs::<exc::PoincareError>(
                 py,
@@ -262,7 +265,9 @@ fn to_pyerr<'py>(py: Python<'py>, e: Error) -> PyErr {
         }
         Error::Log(l) => match &l {
             LogError::Io { source, .. } => io_error(source.kind(), l.to_string()),
-            LogError::InvalidPath { .. } | LogError::InvalidInput(_) => PyValueError::new_err(l.to_string()),
+            LogError::InvalidPath { .. } | LogError::InvalidInput(_) | LogError::Output(_) => {
+                PyValueError::new_err(l.to_string())
+            }
             _ => exc::LogError::new_err(l.to_string()),
         },
         Error::LogRead(m) => exc::LogError::new_err(m),

@@ -24,6 +24,7 @@ pub mod analysis;
 pub mod control;
 pub mod convert;
 pub mod errors;
+pub mod interrupt;
 pub mod mcap_io;
 pub mod model;
 pub mod params;
@@ -36,8 +37,14 @@ use pyo3::prelude::*;
 /// the `ecc` package. Import `ecc`, not this module.
 #[pymodule(gil_used = false)]
 fn _ecc(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    // numpy is needed by every array conversion: fail at import, not at the first call.
-    m.py().import("numpy")?;
+    // numpy is needed by every array conversion: fail at import, not at the first call. The
+    // numpy crate looks its C API up lazily and panics if that lookup fails (an interrupt pending
+    // while it runs Python code): do it here, after running pending signal handlers, so that no
+    // later conversion can fail that way.
+    let py = m.py();
+    py.import("numpy")?;
+    py.check_signals()?;
+    drop(numpy::PyArray1::<f64>::zeros(py, 0, false));
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     errors::register(m)?;
     m.add_class::<params::PyCompassParams>()?;

@@ -4,10 +4,16 @@
 //! GIL released). The tests check both against the official Python `mcap` reader.
 
 use crate::control::controller_repr;
+use crate::convert::IntArg;
 use crate::convert::{array2, freeze};
 use crate::errors::{read_io_error, Error, Result};
-use crate::sim::{fspath, PySimResult};
-use ecc_sim::log::{write_result_with, LogMeta, LogOptions};
+use crate::interrupt::detach_polling;
+use crate::sim::{apply_overrides, fspath, scenario_arg, PyOutcome, PySimConfig, PySimResult};
+use ecc_sim::log::{write_result_with, LogError, LogMeta, LogObserver, LogOptions, McapLogger};
+use ecc_sim::output::{OutputKind, OutputPath};
+use ecc_sim::record::Outcome;
+use ecc_sim::run::{run_observed, Polled};
+use ecc_sim::scenario::Scenario;
 use mcap::records::Record;
 use numpy::ndarray::Array1;
 use numpy::IntoPyArray;
@@ -23,16 +29,23 @@ use std::path::Path;
 /// atomically (a temporary file renamed over `path`). `name` names the scenario in the
 /// metadata (default: the scenario's name); `params` adds key/value pairs to `ecc.params`.
 #[pyfunction]
-#[pyo3(signature = (path, result, *, name = None, params = None, scene_every = 10, compress = true))]
+#[pyo3(signature = (path, result, *, name = None, params = None, scene_every = IntArg::of(10), compress = true))]
 pub fn write_mcap(
     path: &Bound<'_, PyAny>,
     result: &Bound<'_, PySimResult>,
     name: Option<&str>,
     params: Option<Bound<'_, PyDict>>,
-    scene_every: u32,
+    scene_every: IntArg,
     compress: bool,
 ) -> Result<()> {
-    write_result(result, path, name, params, scene_every, compress)
+    write_result(
+        result,
+        path,
+        name,
+        params,
+        scene_every.to_u32("scene_every")?,
+        compress,
+    )
 }
 
 /// See [`write_mcap`].
@@ -46,25 +59,12 @@ pub fn write_result(
 ) -> Result<()> {
     let py = result.py();
     let path = fspath(path)?;
+    // Decided before any work: a directory or a missing directory is refused here.
+    OutputPath::check(Path::new(&path)).map_err(LogError::from)?;
     let r = result.get();
     let rust = r.to_rust(py)?;
     let sc = r.scenario();
-    let x = &sc.x0;
-    let mut meta = LogMeta::new(name.unwrap_or(&sc.name), controller_repr(&sc.controller))
-        .with_param("description", &sc.description)
-        .with_param("law", sc.controller.name())
-        .with_param("duration_s", sc.sim.duration)
-        .with_param("h_s", sc.sim.h)
-        .with_param("record_every", sc.sim.record_every)
-        .with_param("x0.theta", format!("[{}, {}]", x.theta[0], x.theta[1]))
-        .with_param("x0.dtheta", format!("[{}, {}]", x.dtheta[0], x.dtheta[1]))
-        .with_param("outcome", rust.outcome)
-        .with_param("tool", concat!("ecc-py ", env!("CARGO_PKG_VERSION")));
-    if let Some(p) = params {
-        for (k, v) in p.iter() {
-            meta = meta.with_param(k.str()?.to_string(), v.str()?.to_string());
-        }
-    }
+    let meta = log_meta(sc, name, params, Some(&rust.outcome))?;
     let opts = LogOptions {
         scene_every,
         compress,
@@ -73,6 +73,118 @@ pub fn write_result(
     let model = r.model();
     py.detach(move || write_result_with(Path::new(&path), &meta, &model, &rust, &opts))?;
     Ok(())
+}
+
+/// The metadata of a log written from Python.
+fn log_meta(
+    sc: &Scenario,
+    name: Option<&str>,
+    params: Option<Bound<'_, PyDict>>,
+    outcome: Option<&Outcome>,
+) -> Result<LogMeta> {
+    let x = &sc.x0;
+    let mut meta = LogMeta::new(name.unwrap_or(&sc.name), controller_repr(&sc.controller))
+        .with_param("description", &sc.description)
+        .with_param("law", sc.controller.name())
+        .with_param("duration_s", sc.sim.duration)
+        .with_param("h_s", sc.sim.h)
+        .with_param("record_every", sc.sim.record_every)
+        .with_param("x0.theta", format!("[{}, {}]", x.theta[0], x.theta[1]))
+        .with_param("x0.dtheta", format!("[{}, {}]", x.dtheta[0], x.dtheta[1]));
+    if let Some(o) = outcome {
+        meta = meta.with_param("outcome", o);
+    }
+    meta = meta.with_param("tool", concat!("ecc-py ", env!("CARGO_PKG_VERSION")));
+    if let Some(p) = params {
+        for (k, v) in p.iter() {
+            meta = meta.with_param(k.str()?.to_string(), v.str()?.to_string());
+        }
+    }
+    Ok(meta)
+}
+
+/// Simulates a scenario (a `Scenario`, a name or a TOML path; keyword overrides as `simulate`)
+/// and streams its MCAP log to `path` while it runs, in bounded memory whatever the duration
+/// (the log is the one `write_mcap(path, simulate(...))` would write, but no arrays are kept:
+/// read it back with `read_mcap`). `record_every = 0` is taken as 1 (a log needs samples). The
+/// path is checked before anything runs; a new name or a regular file is written atomically, a
+/// character device or FIFO written through. Runs with the GIL released; Ctrl-C raises
+/// `KeyboardInterrupt` within milliseconds and leaves no temporary file (an existing file at
+/// `path` is left as it was). Returns the run's `Outcome`.
+#[pyfunction]
+#[pyo3(signature = (scenario, path, /, *, config = None, duration = None, h = None, max_steps = None, record_every = None, name = None, params = None, scene_every = IntArg::of(10), compress = true))]
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_to_file(
+    py: Python<'_>,
+    scenario: &Bound<'_, PyAny>,
+    path: &Bound<'_, PyAny>,
+    config: Option<PySimConfig>,
+    duration: Option<f64>,
+    h: Option<f64>,
+    max_steps: Option<IntArg>,
+    record_every: Option<IntArg>,
+    name: Option<&str>,
+    params: Option<Bound<'_, PyDict>>,
+    scene_every: IntArg,
+    compress: bool,
+) -> Result<PyOutcome> {
+    let Some(mut sc) = scenario_arg(scenario)? else {
+        return Err(Error::Type(
+            "simulate_to_file(scenario, path): the first argument must be a scenario".into(),
+        ));
+    };
+    let scene_every = scene_every.to_u32("scene_every")?;
+    apply_overrides(&mut sc.sim, config, duration, h, max_steps, record_every)?;
+    if sc.sim.record_every == 0 {
+        sc.sim.record_every = 1;
+    }
+    sc.x0.check_finite()?;
+    let path = fspath(path)?;
+    let out = OutputPath::check(Path::new(&path)).map_err(LogError::from)?;
+    let meta = log_meta(&sc, name, params, None)?;
+    let opts = LogOptions {
+        scene_every,
+        compress,
+        ..LogOptions::default()
+    };
+    let end = detach_polling(py, move |poll| -> Result<Outcome> {
+        let file = out.create_interruptible(poll).map_err(LogError::from)?;
+        let mut log = McapLogger::on_output(file, &meta, Some(&sc.model), opts)?;
+        let mut obs = LogObserver::new(&mut log);
+        let end = run_observed(
+            &sc.model,
+            &sc.sim,
+            sc.controller,
+            &sc.x0,
+            &mut Polled {
+                inner: &mut obs,
+                interrupted: poll,
+            },
+        )?;
+        if let Some(e) = obs.take_error() {
+            return Err(e.into());
+        }
+        if end.stopped {
+            if out.kind() == OutputKind::WriteThrough {
+                // A device or FIFO has had the run so far: end its log properly for the reader.
+                log.stream_interrupted(
+                    end.t_final,
+                    "sigint",
+                    "interrupted (KeyboardInterrupt)",
+                    &end.x_final,
+                    end.rk4_steps,
+                )?;
+                log.finish()?.commit().map_err(LogError::from)?;
+            }
+            // Otherwise dropped with the logger: the temporary file is removed.
+            return Err(Error::Map(ecc_sim::poincare::MapError::Interrupted));
+        }
+        log.stream_end(end.t_final, &end.outcome, &end.x_final, end.rk4_steps)?;
+        log.write_metadata("ecc.result", &[("outcome".to_owned(), end.outcome.to_string())])?;
+        log.finish()?.commit().map_err(LogError::from)?;
+        Ok(end.outcome)
+    })??;
+    Ok(PyOutcome::from(end))
 }
 
 /// `null` (a non-finite number in the log) as NaN.
@@ -330,6 +442,7 @@ pub fn read_mcap(py: Python<'_>, path: &Bound<'_, PyAny>) -> Result<PyMcapLog> {
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyMcapLog>()?;
     m.add_function(pyo3::wrap_pyfunction!(write_mcap, m)?)?;
+    m.add_function(pyo3::wrap_pyfunction!(simulate_to_file, m)?)?;
     m.add_function(pyo3::wrap_pyfunction!(read_mcap, m)?)?;
     Ok(())
 }

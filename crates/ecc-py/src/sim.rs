@@ -2,7 +2,7 @@
 //! `StepEvent`, `StepSummary`, `Outcome`). Runs release the GIL.
 
 use crate::control::{controller_object, controller_repr, PyController};
-use crate::convert::{array1, array2, freeze, rows, state, ArrayIn, DTHETA, THETA};
+use crate::convert::{array1, array2, freeze, rows, state, ArrayIn, IntArg, DTHETA, THETA};
 use crate::errors::{Error, Result};
 use crate::model::PyCompassModel;
 use crate::params::PyCompassParams;
@@ -51,8 +51,8 @@ impl PySimConfig {
 impl PySimConfig {
     #[new]
     #[pyo3(signature = (
-        *, h = 1e-3, duration = 10.0, max_steps = None, record_every = 1,
-        event_tol = 1e-13, max_events_per_step = 8,
+        *, h = 1e-3, duration = 10.0, max_steps = None, record_every = IntArg::of(1),
+        event_tol = 1e-13, max_events_per_step = IntArg::of(8),
         hip_height_min = 0.5, fall_backward = true, lift_off = true, friction = None,
         impact_lift_off = true
     ))]
@@ -60,10 +60,10 @@ impl PySimConfig {
     fn new(
         h: f64,
         duration: f64,
-        max_steps: Option<u32>,
-        record_every: u32,
+        max_steps: Option<IntArg>,
+        record_every: IntArg,
         event_tol: f64,
-        max_events_per_step: u32,
+        max_events_per_step: IntArg,
         hip_height_min: f64,
         fall_backward: bool,
         lift_off: bool,
@@ -73,10 +73,10 @@ impl PySimConfig {
         Self::checked(SimConfig {
             h,
             duration,
-            max_steps,
-            record_every,
+            max_steps: max_steps.map(|v| v.to_u32("max_steps")).transpose()?,
+            record_every: record_every.to_u32("record_every")?,
             event_tol,
-            max_events_per_step,
+            max_events_per_step: max_events_per_step.to_u32("max_events_per_step")?,
             falls: FallConfig {
                 hip_height_min,
                 backward: fall_backward,
@@ -99,10 +99,10 @@ impl PySimConfig {
         &self,
         h: Option<f64>,
         duration: Option<f64>,
-        max_steps: Option<u32>,
-        record_every: Option<u32>,
+        max_steps: Option<IntArg>,
+        record_every: Option<IntArg>,
         event_tol: Option<f64>,
-        max_events_per_step: Option<u32>,
+        max_events_per_step: Option<IntArg>,
         hip_height_min: Option<f64>,
         fall_backward: Option<bool>,
         lift_off: Option<bool>,
@@ -110,6 +110,11 @@ impl PySimConfig {
         impact_lift_off: Option<bool>,
     ) -> Result<Self> {
         let mut c = self.inner;
+        let max_steps = max_steps.map(|v| v.to_u32("max_steps")).transpose()?;
+        let record_every = record_every.map(|v| v.to_u32("record_every")).transpose()?;
+        let max_events_per_step = max_events_per_step
+            .map(|v| v.to_u32("max_events_per_step"))
+            .transpose()?;
         c.h = h.unwrap_or(c.h);
         c.duration = duration.unwrap_or(c.duration);
         c.max_steps = max_steps.or(c.max_steps);
@@ -425,8 +430,8 @@ impl PyScenario {
         config: Option<PySimConfig>,
         duration: Option<f64>,
         h: Option<f64>,
-        max_steps: Option<u32>,
-        record_every: Option<u32>,
+        max_steps: Option<IntArg>,
+        record_every: Option<IntArg>,
     ) -> Result<PySimResult> {
         let mut sc = self.inner.clone();
         apply_overrides(&mut sc.sim, config, duration, h, max_steps, record_every)?;
@@ -490,14 +495,16 @@ pub fn scenario_arg(obj: &Bound<'_, PyAny>) -> Result<Option<Scenario>> {
     Ok(Some(Scenario::load(&fspath(obj)?)?))
 }
 
-fn apply_overrides(
+pub(crate) fn apply_overrides(
     sim: &mut SimConfig,
     config: Option<PySimConfig>,
     duration: Option<f64>,
     h: Option<f64>,
-    max_steps: Option<u32>,
-    record_every: Option<u32>,
+    max_steps: Option<IntArg>,
+    record_every: Option<IntArg>,
 ) -> Result<()> {
+    let max_steps = max_steps.map(|v| v.to_u32("max_steps")).transpose()?;
+    let record_every = record_every.map(|v| v.to_u32("record_every")).transpose()?;
     if let Some(c) = config {
         *sim = c.inner;
     }
@@ -549,12 +556,18 @@ pub fn check_record_memory(cfg: &SimConfig) -> Result<()> {
     Ok(())
 }
 
-/// Runs a scenario with the GIL released, then converts the result.
+/// Runs a scenario with the GIL released (Ctrl-C answered within milliseconds, see
+/// [`crate::interrupt`]), then converts the result.
 fn run(py: Python<'_>, sc: &Scenario) -> Result<PySimResult> {
     let (model, cfg, ctrl, x0) = (sc.model, sc.sim, sc.controller, sc.x0);
     x0.check_finite()?;
     check_record_memory(&cfg)?;
-    let r = py.detach(move || ecc_sim::simulate(&model, &cfg, ctrl, &x0))?;
+    let r = crate::interrupt::detach_polling(py, move |poll| {
+        ecc_sim::run::simulate_interruptible(&model, &cfg, ctrl, &x0, poll)
+    })??;
+    // `None` only when the poll said stop, and then `detach_polling` returned its exception.
+    let r = r.ok_or_else(|| Error::Py(pyo3::exceptions::PyKeyboardInterrupt::new_err("interrupted")))?;
+    crate::interrupt::check(py)?;
     PySimResult::build(py, r, sc)
 }
 
@@ -578,8 +591,8 @@ pub fn simulate(
     config: Option<PySimConfig>,
     duration: Option<f64>,
     h: Option<f64>,
-    max_steps: Option<u32>,
-    record_every: Option<u32>,
+    max_steps: Option<IntArg>,
+    record_every: Option<IntArg>,
 ) -> Result<PySimResult> {
     let mut sc = match scenario_arg(scenario_or_model)? {
         Some(sc) => {
@@ -1155,16 +1168,23 @@ impl PySimResult {
     }
 
     /// Writes the run as an MCAP log (see `write_mcap`).
-    #[pyo3(signature = (path, *, name = None, params = None, scene_every = 10, compress = true))]
+    #[pyo3(signature = (path, *, name = None, params = None, scene_every = IntArg::of(10), compress = true))]
     fn write_mcap(
         slf: &Bound<'_, Self>,
         path: &Bound<'_, PyAny>,
         name: Option<&str>,
         params: Option<Bound<'_, PyDict>>,
-        scene_every: u32,
+        scene_every: IntArg,
         compress: bool,
     ) -> Result<()> {
-        crate::mcap_io::write_result(slf, path, name, params, scene_every, compress)
+        crate::mcap_io::write_result(
+            slf,
+            path,
+            name,
+            params,
+            scene_every.to_u32("scene_every")?,
+            compress,
+        )
     }
 
     fn __repr__(&self, py: Python<'_>) -> String {

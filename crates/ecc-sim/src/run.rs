@@ -233,6 +233,37 @@ impl<F: FnMut(&Progress) -> Flow> RunObserver for Reporting<'_, F> {
     }
 }
 
+/// An observer with an interrupt poll: `inner`'s calls, and on each progress report (every
+/// [`PROGRESS_EVERY`] grid steps) `interrupted` is asked whether to stop.
+pub struct Polled<'a, O: RunObserver + ?Sized> {
+    /// The observer.
+    pub inner: &'a mut O,
+    /// The poll.
+    pub interrupted: &'a mut dyn FnMut() -> bool,
+}
+
+impl<O: RunObserver + ?Sized> RunObserver for Polled<'_, O> {
+    #[inline]
+    fn sample(&mut self, s: &Sample) -> Flow {
+        self.inner.sample(s)
+    }
+    #[inline]
+    fn event(&mut self, e: &StepEvent) -> Flow {
+        self.inner.event(e)
+    }
+    #[inline]
+    fn step(&mut self, s: &StepSummary) -> Flow {
+        self.inner.step(s)
+    }
+    fn progress(&mut self, p: &Progress) -> Flow {
+        if self.inner.progress(p) == Flow::Stop || (self.interrupted)() {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        }
+    }
+}
+
 /// How a run ended ([`run_observed`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunEnd {

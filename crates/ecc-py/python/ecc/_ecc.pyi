@@ -811,4 +811,19 @@ def write_mcap(
     scene_every: int = 10,
     compress: bool = True,
 ) -> None: ...
+def simulate_to_file(
+    scenario: _ScenarioLike,
+    path: _Path,
+    /,
+    *,
+    config: Optional[SimConfig] = None,
+    duration: Optional[float] = None,
+    h: Optional[float] = None,
+    max_steps: Optional[int] = None,
+    record_every: Optional[int] = None,
+    name: Optional[str] = None,
+    params: Optional[dict[str, Any]] = None,
+    scene_every: int = 10,
+    compress: bool = True,
+) -> Outcome: ...
 def read_mcap(path: _Path) -> McapLog: ...

@@ -309,6 +309,8 @@ pub fn run_with_link<A: Actuators>(
     let mut first = true;
     let mut stale_run = [0u32; JOINTS];
     let mut corrupt_seen = link(act);
+    // When the previous tick's commands (and with them the requests the replies answer) went out.
+    let mut t_written = t_start;
 
     let stop_reason = loop {
         let tick = ticker.wait();
@@ -363,10 +365,15 @@ pub fn run_with_link<A: Actuators>(
         corrupt_seen = corrupt;
         fc.corrupt_frames += new_corrupt;
         tf.corrupt_frames = u32::try_from(new_corrupt).unwrap_or(u32::MAX);
-        // The replies answer the previous tick's commands: they are one period old.
-        let out = walker.tick(&readings, fresh, dt, dt);
+        let age = if first {
+            period_s
+        } else {
+            reply_age(t0, t_written, dt)
+        };
+        let out = walker.tick(&readings, fresh, dt, age);
         let write = act.command_torque(&out.torques);
         let t1 = now_ns();
+        t_written = t1;
         compute_h.record(t1.saturating_sub(t0));
         if !first {
             period_h.record(tick.period_ns);
@@ -433,6 +440,24 @@ pub fn run_with_link<A: Actuators>(
     report.period = period_h.summary();
     report.compute = compute_h.summary();
     report
+}
+
+/// How old the replies read at a tick that woke at `now_ns` are, s, when the previous tick's
+/// write finished at `written_ns` and the period that ended now is `period` s.
+///
+/// Both buses are request–reply: the MIT motors answer each torque command, the DYNAMIXEL
+/// servos the SYNC_READ sent with each SYNC_WRITE. A reply therefore describes the machine when
+/// the previous write reached it, not one period ago. The two differ after a stall *inside* a
+/// tick (the thread preempted between its read and its write): the commands left late, their
+/// replies are fresh at the next wake although the period was the whole stall. Telling the
+/// walker they were a period old made it carry the swing foot's angle forward over the stall
+/// with its filtered velocity and feed the velocity filter the wrong interval; the swing-ankle
+/// hold then drove the light foot into a spin (+49 rad/s seen in the 60 s soak, reproduced by
+/// `tests/walker_loop.rs`). The age is never longer than the period (a reply cannot predate
+/// the previous tick's wake-up by more than that).
+pub fn reply_age(now_ns: u64, written_ns: u64, period: f64) -> f64 {
+    let age = now_ns.saturating_sub(written_ns) as f64 * 1e-9;
+    age.min(period)
 }
 
 fn accumulate(r: &mut Ranges, walker: &Walker, s: &WalkerSample) {

@@ -490,10 +490,12 @@ impl Walker {
     ///
     /// `age` is how long ago the readings were taken. Over a request–reply bus (MIT motors
     /// answer each command) the replies read now describe the machine when the previous tick's
-    /// commands arrived, so `age` is about `dt` — and after a stalled tick it is the whole stall.
-    /// The walker extrapolates the positions over `age` with the filtered velocities, and feeds
-    /// the filter the interval between the samples' own times, so a late tick does not look like
-    /// a tracking error or a velocity spike.
+    /// commands arrived ([`crate::runner::reply_age`]), so `age` is about `dt` — after a late
+    /// wake-up it is the whole stall, after a stall between the previous read and write it is
+    /// short although `dt` is long. The walker extrapolates the positions over `age` with the
+    /// filtered velocities, and feeds the filter the interval between the samples' own times, so
+    /// a late tick does not look like a tracking error or a velocity spike. A wrong `age` is not
+    /// harmless: the light swing foot follows its extrapolated angle (see `reply_age`).
     pub fn tick(&mut self, readings: &[JointReading; JOINTS], fresh: Fresh, dt: f64, age: f64) -> TickOutput {
         let dt = if dt.is_finite() && dt > 0.0 { dt } else { 1e-3 };
         let age = if age.is_finite() { age.clamp(0.0, dt) } else { 0.0 };

@@ -133,3 +133,131 @@ fn walks_thirty_seconds_on_4096_count_encoders_with_bus_delay() {
         }
     }
 }
+
+/// Where a stall of the loop thread falls in a tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Stall {
+    /// The thread wakes late: the replies read then are the whole stall old.
+    Wake,
+    /// The thread is preempted between its read and its write: the commands leave late, the
+    /// replies to them are fresh at the next wake-up although the period was the whole stall.
+    Compute,
+}
+
+/// What a run with one stall did to the swing foot after it.
+struct StallRun {
+    /// Why the run ended early, if it did.
+    end: Option<String>,
+    /// Largest `|psi_swing|` and `|dpsi_swing|` of the plant's swing foot from the stall on.
+    max_psi: f64,
+    max_dpsi: f64,
+    steps: u32,
+}
+
+/// The 1 ms loop's timeline over the stand-in plant, as `runner::run_with_link` lives it: wake on
+/// the 1 ms grid, read the replies to the previous write, tick with the measured period and
+/// `runner::reply_age`, write; the plant holds each write's torques until the next write, and
+/// answers each write with its state then. One stall of `stall_ms` starts at the first tick at
+/// or after `at` s.
+fn walk_with_stall(mismatch: f64, stall: Stall, stall_ms: u64, at: f64, seconds: f64) -> StallRun {
+    const MS: u64 = 1_000_000;
+    let cfg = WalkerConfig::default();
+    let x0 = CompassState::new(cfg.theta0, cfg.dtheta0);
+    let mut walker = Walker::new(cfg).unwrap();
+    let mut m = Machine::new(mismatched(mismatch), x0);
+    let (mut wake_prev, mut written) = (0u64, 0u64);
+    let mut deadline = MS;
+    let mut reply = m.readings();
+    let mut tau_held = [0.0; 3];
+    let mut stalled = false;
+    let mut run = StallRun {
+        end: None,
+        max_psi: 0.0,
+        max_dpsi: 0.0,
+        steps: 0,
+    };
+    while (deadline as f64) * 1e-9 < seconds {
+        let mut wake = deadline;
+        let mut compute = 0;
+        if !stalled && wake as f64 * 1e-9 >= at {
+            stalled = true;
+            match stall {
+                Stall::Wake => wake += stall_ms * MS,
+                Stall::Compute => compute = stall_ms * MS,
+            }
+        }
+        let dt = (wake - wake_prev) as f64 * 1e-9;
+        let age = ecc_hw::runner::reply_age(wake, written, dt);
+        let out = walker.tick(&reply, Fresh(0b111), dt, age);
+        if let Some(f) = out.fault {
+            run.end = Some(format!("{f} at {:.3} s", wake as f64 * 1e-9));
+            break;
+        }
+        let write = wake + compute;
+        if !m.run(&tau_held, (write - written) as f64 * 1e-9) {
+            run.end = Some(format!("{:?}", m.sim.ended()));
+            break;
+        }
+        reply = m.readings();
+        tau_held = out.torques.map(|t| t.get());
+        if stalled {
+            run.max_psi = run.max_psi.max(m.psi_swing.abs());
+            run.max_dpsi = run.max_dpsi.max(m.dpsi_swing.abs());
+        }
+        (wake_prev, written) = (wake, write);
+        // The next deadline on the 1 ms grid after the write (missed ones are skipped).
+        deadline = (write / MS + 1) * MS;
+    }
+    run.steps = walker.steps();
+    run
+}
+
+/// Item 7 of issue 13: after a stall of tens of ms mid-step, wherever it falls in the tick, the
+/// swing-ankle hold keeps the swing foot. The 60 s soak once lost it after a 27 ms stall inside a
+/// tick (foot at +49 rad/s, stopped by the encoder-jump check): the loop told the walker the
+/// fresh replies were a whole period old, and the walker carried the foot's angle forward over
+/// the stall. With the replies' real age (`runner::reply_age`) no stall here moves the foot more
+/// than a walk without stalls does (max |psi| 0.026 rad, 1.3 rad/s); with the old rule the same
+/// runs reached 0.69 rad and 44 rad/s, and 7 of 60 did not finish.
+#[test]
+fn a_stall_of_thirty_or_sixty_ms_mid_step_does_not_lose_the_swing_foot() {
+    for p in [-0.10, 0.0, 0.10] {
+        // The heel strikes of the walk without a stall; each stall starts mid-step.
+        let mut strikes = Vec::new();
+        {
+            let cfg = WalkerConfig::default();
+            let x0 = CompassState::new(cfg.theta0, cfg.dtheta0);
+            let mut walker = Walker::new(cfg).unwrap();
+            let mut m = Machine::new(mismatched(p), x0);
+            let mut tau = [0.0; 3];
+            let mut t = 0.0;
+            while strikes.len() < 8 && t < 10.0 {
+                t += 1e-3;
+                let r = m.readings();
+                assert!(m.run(&tau, 1e-3));
+                let out = walker.tick(&r, Fresh(0b111), 1e-3, 1e-3);
+                assert!(out.fault.is_none());
+                if out.sample.heel_strike {
+                    strikes.push(t);
+                }
+                tau = out.torques.map(|t| t.get());
+            }
+        }
+        for w in [2usize, 4, 6] {
+            let at = 0.5 * (strikes[w] + strikes[w + 1]);
+            for stall in [Stall::Wake, Stall::Compute] {
+                for ms in [30, 60] {
+                    let r = walk_with_stall(p, stall, ms, at, 8.0);
+                    let what = format!("mismatch {p:+.2}, {stall:?} stall of {ms} ms at {at:.3} s");
+                    eprintln!(
+                        "{what}: {} steps, max |psi_swing| {:.4} rad, max |dpsi_swing| {:.2} rad/s",
+                        r.steps, r.max_psi, r.max_dpsi
+                    );
+                    assert!(r.end.is_none(), "{what}: {}", r.end.unwrap());
+                    assert!(r.max_psi < 0.05 && r.max_dpsi < 3.0, "{what}: the swing foot was lost");
+                    assert!(r.steps >= 9, "{what}: {} steps", r.steps);
+                }
+            }
+        }
+    }
+}

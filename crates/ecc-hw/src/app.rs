@@ -36,14 +36,16 @@
 //! [walker.safety]
 //! torque_max = [4.0, 2.0, 2.0]
 //!
-//! [realtime]
-//! fifo_priority = 80           # SCHED_FIFO when permitted
+//! [realtime]                   # the loop thread only; on by default, `--no-rt` = enabled = false
+//! enabled = true
+//! fifo_priority = 80           # SCHED_FIFO when permitted (a refusal is one warning)
 //! mlockall = true
-//! cpu = 1
+//! cpu = 1                      # default: any
 //!
 //! [virtual_robot]              # only for kind = "virtual" (virtual_robot::VirtualRobotConfig)
 //! mismatch = 0.10              # default here 0.10 (the robot's own default is 0)
 //! bus = "slcan"                # or "dynamixel": the same plant behind three X-series servos
+//! fifo_priority = 90           # its threads: above the loop's when permitted (0: SCHED_OTHER)
 //! [virtual_robot.faults]       # seeded fault injection (virtual_robot::faults)
 //! ```
 //!
@@ -112,15 +114,19 @@ pub struct Cli {
     /// Virtual robot: model mismatch as a fraction (0.1 = masses +10 %, lengths -10 %).
     #[arg(long, value_name = "P")]
     pub mismatch: Option<f64>,
-    /// Request SCHED_FIFO at this priority (1-99).
-    #[arg(long, value_name = "N")]
+    /// The loop thread's SCHED_FIFO priority (1-99; default 80, or the configuration's).
+    #[arg(long, value_name = "N", conflicts_with = "no_rt")]
     pub rt_priority: Option<i32>,
     /// Pin the loop to this CPU.
     #[arg(long, value_name = "N")]
     pub cpu: Option<usize>,
-    /// Lock memory (mlockall).
-    #[arg(long)]
+    /// Lock memory (mlockall; on by default, kept for older command lines).
+    #[arg(long, conflicts_with = "no_rt")]
     pub mlockall: bool,
+    /// Ask for no real-time scheduling and no locked memory (SCHED_FIFO and mlockall are asked
+    /// for by default, and a refusal only warns).
+    #[arg(long)]
+    pub no_rt: bool,
     /// Print the summary as JSON instead of text.
     #[arg(long)]
     pub json: bool,
@@ -223,16 +229,46 @@ fn one() -> i8 {
     1
 }
 
-/// `[realtime]`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+/// `[realtime]`: what the loop thread asks for (only it: the log thread, the summary and the
+/// rest stay at normal priority). Each request that is refused is one warning at the start and a
+/// line of the summary saying how to grant it; the loop runs all the same.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RealtimeConfig {
-    /// SCHED_FIFO priority.
-    pub fifo_priority: Option<i32>,
+    /// Ask at all (`--no-rt` sets it false).
+    pub enabled: bool,
+    /// SCHED_FIFO priority, 1–99.
+    pub fifo_priority: i32,
     /// mlockall.
     pub mlockall: bool,
     /// CPU to pin to.
     pub cpu: Option<usize>,
+}
+
+impl Default for RealtimeConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            fifo_priority: crate::rt::DEFAULT_FIFO_PRIORITY,
+            mlockall: true,
+            cpu: None,
+        }
+    }
+}
+
+impl RealtimeConfig {
+    /// The loop's requests.
+    pub fn options(&self) -> RtOptions {
+        if self.enabled {
+            RtOptions {
+                fifo_priority: Some(self.fifo_priority),
+                mlockall: self.mlockall,
+                cpu: self.cpu,
+            }
+        } else {
+            RtOptions::off()
+        }
+    }
 }
 
 /// The whole configuration file.
@@ -348,13 +384,16 @@ impl AppConfig {
         if cli.mismatch.is_some() {
             self.mismatch = cli.mismatch;
         }
-        if cli.rt_priority.is_some() {
-            self.realtime.fifo_priority = cli.rt_priority;
+        if let Some(p) = cli.rt_priority {
+            self.realtime.fifo_priority = p;
         }
         if cli.cpu.is_some() {
             self.realtime.cpu = cli.cpu;
         }
         self.realtime.mlockall |= cli.mlockall;
+        if cli.no_rt {
+            self.realtime.enabled = false;
+        }
         self.no_log |= cli.no_log;
     }
 
@@ -494,7 +533,9 @@ impl AppConfig {
 
     /// The virtual robot's configuration: the `[virtual_robot]` table over the robot's defaults,
     /// except that the mismatch defaults to 10 % here (the controller's job is to cope with it),
-    /// and `--mismatch` wins over both.
+    /// and `--mismatch` wins over both. Its threads' priority is kept above the loop's (it
+    /// stands in for hardware, which is never late): a loop priority at or above the robot's
+    /// raises the robot's to one more (at most 99).
     ///
     /// # Errors
     /// The robot's validation error, naming the key.
@@ -506,12 +547,25 @@ impl AppConfig {
             t.insert("mismatch".into(), toml::Value::Float(m));
         }
         let text = toml::to_string(&t).map_err(|e| err(format!("virtual_robot: {e}")))?;
-        VirtualRobotConfig::from_toml_str(&text).map_err(|e| err(format!("virtual_robot: {e}")))
+        let mut vr =
+            VirtualRobotConfig::from_toml_str(&text).map_err(|e| err(format!("virtual_robot: {e}")))?;
+        if let Some(p) = self.realtime.options().fifo_priority {
+            if vr.fifo_priority != 0 && vr.fifo_priority <= p {
+                vr.fifo_priority = (p + 1).min(99);
+            }
+        }
+        Ok(vr)
     }
 
     fn check(&self) -> Result<(), SetupError> {
         if !(self.duration.is_finite() && self.duration > 0.0 && self.duration <= 86_400.0) {
             return Err(err(format!("duration: {} s is not in (0, 86400]", self.duration)));
+        }
+        if !(1..=99).contains(&self.realtime.fifo_priority) {
+            return Err(err(format!(
+                "realtime.fifo_priority: {} is not a SCHED_FIFO priority (1..=99)",
+                self.realtime.fifo_priority
+            )));
         }
         Ok(())
     }
@@ -583,6 +637,9 @@ pub struct Outcome {
     pub log: Option<Result<LogStats, String>>,
     /// The virtual robot's ground truth at the end, when it was the robot.
     pub truth: Option<Truth>,
+    /// The virtual robot's threads were refused their real-time priority (it can then be
+    /// starved like the loop; the message says so).
+    pub robot_rt_warning: Option<String>,
 }
 
 /// Runs the controller as configured, until the duration, Ctrl-C (`stop`) or a fault.
@@ -599,11 +656,8 @@ pub fn execute(cfg: &AppConfig, stop: Arc<AtomicBool>) -> Result<Outcome, SetupE
         .map_err(|e| err(format!("walker.model: {e}")))?;
     let opts = LoopOptions {
         duration: Duration::from_secs_f64(cfg.duration),
-        rt: RtOptions {
-            fifo_priority: cfg.realtime.fifo_priority,
-            mlockall: cfg.realtime.mlockall,
-            cpu: cfg.realtime.cpu,
-        },
+        rt: cfg.realtime.options(),
+        warn: |w| eprintln!("ecc-controller: warning: {w}"),
         ..Default::default()
     };
     let log_path = cfg
@@ -625,6 +679,10 @@ pub fn execute(cfg: &AppConfig, stop: Arc<AtomicBool>) -> Result<Outcome, SetupE
                 VirtualBus::Slcan => Ok(cfg.mit_config()?),
             };
             let robot = VirtualRobot::spawn(vr).map_err(|e| err(format!("virtual robot: {e}")))?;
+            let robot_rt_warning = robot.realtime().err();
+            if let Some(w) = &robot_rt_warning {
+                eprintln!("ecc-controller: warning: virtual robot: {w}");
+            }
             let path = robot.path().to_string_lossy().into_owned();
             let out = match drivers {
                 Ok(mit) => SlcanBus::open(&path, cfg.bus.serial_baud, bitrate(cfg.bus.bitrate)?)
@@ -645,6 +703,7 @@ pub fn execute(cfg: &AppConfig, stop: Arc<AtomicBool>) -> Result<Outcome, SetupE
             let truth = robot.stop();
             let mut out = out?;
             out.truth = Some(truth);
+            out.robot_rt_warning = robot_rt_warning;
             Ok(out)
         }
         BusKind::Slcan => {
@@ -776,6 +835,7 @@ fn drive<A: Actuators>(
         report,
         log,
         truth: None,
+        robot_rt_warning: None,
     })
 }
 
@@ -823,6 +883,7 @@ pub fn summary(out: &Outcome) -> String {
         ),
     );
     line("period", r.period.to_string());
+    line("wake-up", format!("{} (actual wake-up − deadline)", r.wake));
     line("compute", r.compute.to_string());
     line(
         "loop",
@@ -834,13 +895,23 @@ pub fn summary(out: &Outcome) -> String {
     let rt = &r.rt;
     line(
         "realtime",
-        format!(
-            "SCHED_FIFO {}, mlockall {}, cpu {}",
-            rt.fifo_priority.map_or("no".into(), |p| p.to_string()),
-            if rt.mlocked { "yes" } else { "no" },
-            rt.cpu.map_or("any".into(), |c| c.to_string())
-        ),
+        if rt.requested {
+            format!(
+                "SCHED_FIFO {}, mlockall {}, cpu {}",
+                rt.fifo_priority.map_or("refused".into(), |p| p.to_string()),
+                if rt.mlocked { "yes" } else { "refused" },
+                rt.cpu.map_or("any".into(), |c| c.to_string())
+            )
+        } else {
+            "off (--no-rt): SCHED_OTHER, memory not locked".into()
+        },
     );
+    for w in &rt.warnings {
+        line("", w.clone());
+    }
+    if let Some(w) = &out.robot_rt_warning {
+        line("robot rt", w.clone());
+    }
     if let Some(e) = &r.disable_error {
         line(
             "WARNING",
@@ -895,9 +966,6 @@ pub fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    for w in &out.report.rt.warnings {
-        eprintln!("ecc-controller: warning: {w}");
-    }
     if cli.json {
         let dropped = match &out.log {
             Some(Ok(l)) => l.dropped,

@@ -260,6 +260,7 @@ pub fn report_json(r: &LoopReport, dropped: u64) -> serde_json::Value {
         "distance": r.distance,
         "speed": r.speed(),
         "period": r.period,
+        "wake": r.wake,
         "compute": r.compute,
         "overruns": r.overruns,
         "skipped": r.skipped,
@@ -272,6 +273,7 @@ pub fn report_json(r: &LoopReport, dropped: u64) -> serde_json::Value {
         "sched_fifo": r.rt.fifo_priority,
         "mlocked": r.rt.mlocked,
         "cpu": r.rt.cpu,
+        "rt_warnings": r.rt.warnings,
         "disable_error": r.disable_error,
     })
 }

@@ -57,6 +57,9 @@ pub struct Tick {
     pub period_ns: u64,
     /// Deadlines skipped because this tick woke too late.
     pub skipped: u64,
+    /// Wake-up latency: how long after its deadline this tick woke, ns (what `cyclictest`
+    /// measures: the scheduler's and the timer's delay, not the loop's own work).
+    pub late_ns: u64,
 }
 
 /// A periodic timer with absolute deadlines.
@@ -113,6 +116,7 @@ impl Ticker {
             now_ns: now,
             period_ns,
             skipped: behind,
+            late_ns: now.saturating_sub(deadline),
         }
     }
 }
@@ -244,12 +248,34 @@ pub struct RtReport {
     pub mlocked: bool,
     /// Pinned to this CPU.
     pub cpu: Option<usize>,
+    /// Real-time was asked for (false after `--no-rt`).
+    pub requested: bool,
     /// One line per request that was refused, for the user.
     pub warnings: Vec<String>,
 }
 
-/// Real-time options for [`setup_realtime`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+impl RtReport {
+    /// Whether everything that was asked for was granted.
+    pub fn granted(&self) -> bool {
+        self.warnings.is_empty()
+    }
+}
+
+/// How to let a user's processes have real-time scheduling and locked memory, for the warning a
+/// refusal prints (the loop still runs, only with the jitter of SCHED_OTHER).
+pub const HOW_TO_GRANT: &str = "to grant it: `sudo setcap cap_sys_nice,cap_ipc_lock+ep <the binary>`, \
+or a file /etc/security/limits.d/99-realtime.conf with the lines `<user> - rtprio 99` and \
+`<user> - memlock unlimited` (log in again); --no-rt runs without asking";
+
+/// The loop thread's default SCHED_FIFO priority: below the kernel's threaded interrupt
+/// handlers (50) is too low to beat a busy machine's other real-time work, 99 is the watchdog
+/// and migration threads' — 80 is cyclictest's customary choice and leaves room above for the
+/// virtual robot (which stands in for hardware and must never be the late one).
+pub const DEFAULT_FIFO_PRIORITY: i32 = 80;
+
+/// Real-time options for [`setup_realtime`]. The default asks for SCHED_FIFO at
+/// [`DEFAULT_FIFO_PRIORITY`] and mlockall, on any CPU; [`RtOptions::off`] asks for nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RtOptions {
     /// Request SCHED_FIFO at this priority (1–99).
     pub fifo_priority: Option<i32>,
@@ -259,26 +285,59 @@ pub struct RtOptions {
     pub cpu: Option<usize>,
 }
 
-/// Applies the requested real-time settings to the calling thread, each one independently: a
-/// refusal (no CAP_SYS_NICE, RLIMIT_MEMLOCK, an absent CPU) becomes a warning, never an error —
-/// the loop still runs, only with more jitter.
+impl Default for RtOptions {
+    fn default() -> Self {
+        Self {
+            fifo_priority: Some(DEFAULT_FIFO_PRIORITY),
+            mlockall: true,
+            cpu: None,
+        }
+    }
+}
+
+impl RtOptions {
+    /// No real-time request at all (`--no-rt`).
+    pub const fn off() -> Self {
+        Self {
+            fifo_priority: None,
+            mlockall: false,
+            cpu: None,
+        }
+    }
+}
+
+/// Applies the requested real-time settings to the calling thread (SCHED_FIFO and the CPU are
+/// per thread; mlockall is per process), each one independently: a refusal (no CAP_SYS_NICE and
+/// no RLIMIT_RTPRIO, RLIMIT_MEMLOCK too small, an absent CPU) becomes a warning that says how to
+/// grant it ([`HOW_TO_GRANT`]), never an error — the loop still runs, only with more jitter.
+/// Threads the caller starts afterwards inherit its policy, so helpers (a log thread) are to be
+/// started before; [`leave_realtime`] undoes the scheduling when the loop is done.
 pub fn setup_realtime(opts: RtOptions) -> RtReport {
-    let mut rep = RtReport::default();
+    let mut rep = RtReport {
+        requested: opts != RtOptions::off(),
+        ..Default::default()
+    };
+    let mut refused = false;
     if let Some(prio) = opts.fifo_priority {
         match set_fifo(prio) {
             Ok(()) => rep.fifo_priority = Some(prio),
-            Err(e) => rep.warnings.push(format!(
-                "SCHED_FIFO priority {prio} not granted ({e}); running on SCHED_OTHER"
-            )),
+            Err(e) => {
+                refused |= e.kind() == std::io::ErrorKind::PermissionDenied;
+                rep.warnings.push(format!(
+                    "SCHED_FIFO priority {prio} not granted ({e}); the loop runs on SCHED_OTHER"
+                ))
+            }
         }
     }
     if opts.mlockall {
         use nix::sys::mman::{mlockall, MlockAllFlags};
         match mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE) {
             Ok(()) => rep.mlocked = true,
-            Err(e) => rep
-                .warnings
-                .push(format!("mlockall refused ({e}); page faults may add latency")),
+            Err(e) => {
+                refused = true;
+                rep.warnings
+                    .push(format!("mlockall refused ({e}); page faults may add latency"))
+            }
         }
     }
     if let Some(cpu) = opts.cpu {
@@ -295,17 +354,66 @@ pub fn setup_realtime(opts: RtOptions) -> RtReport {
                 .push(format!("CPU affinity to CPU {cpu} refused ({e})")),
         }
     }
+    if refused {
+        rep.warnings.push(HOW_TO_GRANT.to_owned());
+    }
     rep
+}
+
+/// Returns the calling thread to SCHED_OTHER if [`setup_realtime`] gave it SCHED_FIFO (what runs
+/// after the loop — the summary, closing the log — has no deadline).
+#[allow(unsafe_code)]
+pub fn leave_realtime(rep: &RtReport) {
+    if rep.fifo_priority.is_some() {
+        let param = libc::sched_param { sched_priority: 0 };
+        // SAFETY: a valid sched_param for the call's duration; pid 0 is the calling thread.
+        let _ = unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
+    }
+}
+
+/// Puts the thread `thread` (a pthread of this process) on SCHED_FIFO at `prio`.
+///
+/// # Errors
+/// The OS refusal (`PermissionDenied` without CAP_SYS_NICE or an rtprio limit), or
+/// `InvalidInput` for a priority outside 1..=99.
+#[allow(unsafe_code)]
+pub fn set_thread_fifo(thread: libc::pthread_t, prio: i32) -> Result<(), std::io::Error> {
+    check_priority(prio)?;
+    let param = libc::sched_param { sched_priority: prio };
+    // SAFETY: `thread` is a live pthread of this process (the caller holds its JoinHandle) and
+    // `param` is valid for the call.
+    let rc = unsafe { libc::pthread_setschedparam(thread, libc::SCHED_FIFO, &param) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::from_raw_os_error(rc))
+    }
+}
+
+/// The calling thread's scheduling policy and priority (`libc::SCHED_*`).
+#[allow(unsafe_code)]
+pub fn current_scheduling() -> (i32, i32) {
+    let mut param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: pid 0 is the calling thread; `param` is valid for writing.
+    let policy = unsafe { libc::sched_getscheduler(0) };
+    let _ = unsafe { libc::sched_getparam(0, &mut param) };
+    (policy, param.sched_priority)
+}
+
+fn check_priority(prio: i32) -> Result<(), std::io::Error> {
+    if (1..=99).contains(&prio) {
+        Ok(())
+    } else {
+        Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!("priority {prio} is not in 1..=99"),
+        ))
+    }
 }
 
 #[allow(unsafe_code)]
 fn set_fifo(prio: i32) -> Result<(), std::io::Error> {
-    if !(1..=99).contains(&prio) {
-        return Err(std::io::Error::new(
-            std::io::ErrorKind::InvalidInput,
-            "priority must be 1..=99",
-        ));
-    }
+    check_priority(prio)?;
     let param = libc::sched_param { sched_priority: prio };
     // SAFETY: `param` is a valid, initialized sched_param that outlives the call; pid 0 is the
     // calling thread. nix has no wrapper for sched_setscheduler.
@@ -364,6 +472,7 @@ mod tests {
             mlockall: false,
             cpu: Some(100_000),
         });
+        assert!(rep.requested);
         assert_eq!(rep.fifo_priority, None);
         assert_eq!(rep.cpu, None);
         assert_eq!(rep.warnings.len(), 2, "{:?}", rep.warnings);

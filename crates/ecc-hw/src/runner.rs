@@ -20,11 +20,13 @@ use ecc_core::contact::contact;
 
 use crate::motor::{Actuators, Error as _, ErrorKind, Fresh, JointReading, Torque};
 use crate::robot::JOINTS;
-use crate::rt::{now_ns, setup_realtime, Histogram, LatencySummary, RtOptions, RtReport, Ticker};
+use crate::rt::{
+    leave_realtime, now_ns, setup_realtime, Histogram, LatencySummary, RtOptions, RtReport, Ticker,
+};
 use crate::walker::{Fault, Walker, WalkerSample};
 
 /// Loop settings.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy)]
 pub struct LoopOptions {
     /// The period (1 ms in the paper).
     pub period: Duration,
@@ -34,6 +36,14 @@ pub struct LoopOptions {
     pub rt: RtOptions,
     /// Consecutive failed bus reads or writes tolerated before the loop stops.
     pub max_bus_errors: u32,
+    /// Told each line of a refused real-time request, once, before the first tick
+    /// ([`warn_on_stderr`] by default).
+    pub warn: fn(&str),
+}
+
+/// Prints a warning on stderr (the default [`LoopOptions::warn`]).
+pub fn warn_on_stderr(w: &str) {
+    eprintln!("warning: {w}");
 }
 
 impl Default for LoopOptions {
@@ -43,6 +53,7 @@ impl Default for LoopOptions {
             duration: Duration::from_secs(20),
             rt: RtOptions::default(),
             max_bus_errors: 20,
+            warn: warn_on_stderr,
         }
     }
 }
@@ -215,6 +226,8 @@ pub struct LoopReport {
     pub distance: f64,
     /// Measured periods.
     pub period: LatencySummary,
+    /// Wake-up latency: actual wake-up − deadline (cyclictest's measure).
+    pub wake: LatencySummary,
     /// Per-tick read + update + write time.
     pub compute: LatencySummary,
     /// Ticks that woke a whole period or more late.
@@ -274,6 +287,9 @@ pub fn run_with_link<A: Actuators>(
     link: &mut dyn FnMut(&A) -> u64,
 ) -> LoopReport {
     let rt = setup_realtime(opts.rt);
+    for w in &rt.warnings {
+        (opts.warn)(w);
+    }
     let mut report = LoopReport {
         stop: StopReason::Duration,
         ticks: 0,
@@ -281,6 +297,7 @@ pub fn run_with_link<A: Actuators>(
         steps: 0,
         distance: 0.0,
         period: LatencySummary::default(),
+        wake: LatencySummary::default(),
         compute: LatencySummary::default(),
         overruns: 0,
         skipped: 0,
@@ -295,10 +312,12 @@ pub fn run_with_link<A: Actuators>(
     if let Err(e) = act.enable() {
         report.stop = StopReason::EnableFailed(e.to_string());
         report.disable_error = act.disable().err().map(|e| e.to_string());
+        leave_realtime(&report.rt);
         return report;
     }
 
     let mut period_h = Histogram::new();
+    let mut wake_h = Histogram::new();
     let mut compute_h = Histogram::new();
     let mut readings = [JointReading::default(); JOINTS];
     let mut bus_streak = 0u32;
@@ -378,6 +397,7 @@ pub fn run_with_link<A: Actuators>(
         if !first {
             period_h.record(tick.period_ns);
         }
+        wake_h.record(tick.late_ns);
         first = false;
         report.ticks += 1;
         report.overruns = ticker.overruns();
@@ -437,7 +457,9 @@ pub fn run_with_link<A: Actuators>(
     report.elapsed = now_ns().saturating_sub(t_start) as f64 * 1e-9;
     report.steps = walker.steps();
     report.distance = walker.distance();
+    leave_realtime(&report.rt);
     report.period = period_h.summary();
+    report.wake = wake_h.summary();
     report.compute = compute_h.summary();
     report
 }

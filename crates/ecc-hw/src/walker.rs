@@ -39,8 +39,18 @@ pub struct SafetyLimits {
     pub fall_theta: f64,
     /// Inter-leg angle `|theta1 - theta2|` beyond which the machine is falling (splits), rad.
     pub fall_split: f64,
-    /// Ticks a joint may go without a fresh reading (the last good one is held meanwhile).
-    pub watchdog_ticks: u32,
+    /// How long a joint may go without a fresh reading, ms of loop time (the last good one is
+    /// held meanwhile). Ticks are samples, so the silence is judged to the nearest tick: the stop
+    /// comes at the first tick that ends more than half its period after `watchdog_ms` of
+    /// silence — at 1 ms and 25 ms, the 26th silent tick. The stop says whether the joint was
+    /// silent or the loop itself was late ([`Fault::Watchdog`]).
+    pub watchdog_ms: f64,
+    /// The key of the tick-counting watchdog of earlier versions. It is refused (by
+    /// [`Walker::new`], naming `watchdog_ms`) rather than converted: a count of ticks meant a
+    /// different time at another period, and a silent conversion would hide that.
+    #[serde(rename = "watchdog_ticks", skip_serializing)]
+    #[doc(hidden)]
+    pub removed_watchdog_ticks: Option<u32>,
     /// Plausibility: the fastest a joint can turn, rad/s. A fresh reading further than
     /// `v_max · Δt + jump_tolerance` from the previous one (`Δt` between their sample times) is
     /// an encoder jump, not motion.
@@ -65,7 +75,8 @@ impl Default for SafetyLimits {
             joint_max: [1.2, 0.9, 0.9],
             fall_theta: 0.6,
             fall_split: 1.1,
-            watchdog_ticks: 25,
+            watchdog_ms: 25.0,
+            removed_watchdog_ticks: None,
             v_max: 30.0,
             jump_tolerance: 0.05,
             stuck_travel: 0.1,
@@ -227,6 +238,15 @@ pub enum WalkerConfigError {
     },
     /// `walker.model` names no parameter of the compass model.
     UnknownParam(String),
+    /// A key of an earlier version, which is not converted.
+    Renamed {
+        /// The old key.
+        old: &'static str,
+        /// The key that replaced it.
+        new: &'static str,
+        /// What changed.
+        hint: &'static str,
+    },
 }
 
 impl fmt::Display for WalkerConfigError {
@@ -238,6 +258,9 @@ impl fmt::Display for WalkerConfigError {
                     f,
                     "walker.model.{k}: unknown parameter (expected one of m_h, m, a, b, l, g, phi)"
                 )
+            }
+            Self::Renamed { old, new, hint } => {
+                write!(f, "walker.{old} is no longer accepted: use walker.{new} ({hint})")
             }
         }
     }
@@ -273,6 +296,12 @@ pub enum Fault {
         joint: usize,
         /// Ticks without a reading.
         ticks: u32,
+        /// Loop time without a reading, ms.
+        silent_ms: f64,
+        /// The longest loop period meanwhile, ms: about the period when the joint fell silent
+        /// on time, most of `silent_ms` when the loop itself was late (a starved controller:
+        /// the requests the replies answer were not sent).
+        longest_period_ms: f64,
     },
     /// A motor reported a fault.
     Motor {
@@ -307,8 +336,30 @@ impl fmt::Display for Fault {
             Self::Fall { theta1, theta2 } => {
                 write!(f, "falling (theta1 = {theta1:.3} rad, theta2 = {theta2:.3} rad)")
             }
-            Self::Watchdog { joint, ticks } => {
-                write!(f, "no reading from {} for {ticks} ticks", JOINT_NAMES[joint])
+            Self::Watchdog {
+                joint,
+                ticks,
+                silent_ms,
+                longest_period_ms,
+            } => {
+                write!(
+                    f,
+                    "no reading from {} for {silent_ms:.1} ms ({ticks} ticks); ",
+                    JOINT_NAMES[joint]
+                )?;
+                if longest_period_ms > 0.5 * silent_ms {
+                    write!(
+                        f,
+                        "the loop itself was late (one period of {longest_period_ms:.1} ms): the \
+                         controller was starved, not the joint"
+                    )
+                } else {
+                    write!(
+                        f,
+                        "the loop was on time (longest period {longest_period_ms:.1} ms): the joint \
+                         is silent"
+                    )
+                }
             }
             Self::Motor { joint, code } => write!(f, "{} reported fault code {code}", JOINT_NAMES[joint]),
             Self::EncoderJump { joint, delta } => {
@@ -375,6 +426,9 @@ pub struct Walker {
     /// When each joint's last fresh reading was taken (walker clock), for the filter's period.
     t_sample: [f64; JOINTS],
     stale: [u32; JOINTS],
+    /// Loop time since each joint's last fresh reading, s, and the longest period meanwhile.
+    silent: [f64; JOINTS],
+    longest_dt: [f64; JOINTS],
     /// The reading each joint's stuck check compares with (the last one that moved).
     anchor: [f64; JOINTS],
     /// How far the reference moved each joint since its anchor, rad.
@@ -425,18 +479,15 @@ impl Walker {
         ecc_core::error::check_non_negative("strike_alpha_min", cfg.strike_alpha_min, "rad")
             .map_err(p("strike"))?;
         ecc_core::error::check_non_negative("min_step_time", cfg.min_step_time, "s").map_err(p("strike"))?;
-        if s.watchdog_ticks == 0 {
-            return Err(WalkerConfigError::Param {
-                what: "safety",
-                source: ParamError {
-                    field: "watchdog_ticks",
-                    kind: ecc_core::error::ParamErrorKind::OutOfRange,
-                    value: 0.0,
-                    range: (1.0, f64::INFINITY),
-                    unit: "ticks",
-                },
+        if s.removed_watchdog_ticks.is_some() {
+            return Err(WalkerConfigError::Renamed {
+                old: "safety.watchdog_ticks",
+                new: "safety.watchdog_ms",
+                hint:
+                    "the watchdog is set in milliseconds now (25 ticks of the 1 ms loop = watchdog_ms = 25.0)",
             });
         }
+        ecc_core::error::check_positive("watchdog_ms", s.watchdog_ms, "ms").map_err(p("safety"))?;
         let x0 = CompassState::new(cfg.theta0, cfg.dtheta0);
         let follow = ModelFollowing::new(model, ctrl, gains, 0.0, x0, limits).map_err(p("initial state"))?;
         Ok(Self {
@@ -445,6 +496,8 @@ impl Walker {
             filters: [filter; JOINTS],
             t_sample: [0.0; JOINTS],
             stale: [0; JOINTS],
+            silent: [0.0; JOINTS],
+            longest_dt: [0.0; JOINTS],
             anchor: [0.0; JOINTS],
             travel: [0.0; JOINTS],
             ankle,
@@ -500,7 +553,7 @@ impl Walker {
         let dt = if dt.is_finite() && dt > 0.0 { dt } else { 1e-3 };
         let age = if age.is_finite() { age.clamp(0.0, dt) } else { 0.0 };
         self.t += dt;
-        let fault = self.check_readings(readings, fresh, self.t - age);
+        let fault = self.check_readings(readings, fresh, self.t - age, dt);
         let phi = self.follow.model().params().phi;
         let pose = pose_from_joints(&self.predicted(), self.stance, phi);
         let mut x = CompassState {
@@ -643,12 +696,20 @@ impl Walker {
     }
 
     /// Takes the fresh readings in, holds the stale ones, and runs the checks.
-    fn check_readings(&mut self, r: &[JointReading; JOINTS], fresh: Fresh, t_sample: f64) -> Option<Fault> {
+    fn check_readings(
+        &mut self,
+        r: &[JointReading; JOINTS],
+        fresh: Fresh,
+        t_sample: f64,
+        dt: f64,
+    ) -> Option<Fault> {
         let mut fault = None;
         #[allow(clippy::needless_range_loop)] // i indexes five per-joint arrays at once
         for i in 0..JOINTS {
             if fresh.contains(i) {
                 self.stale[i] = 0;
+                self.silent[i] = 0.0;
+                self.longest_dt[i] = 0.0;
                 let q = r[i].position;
                 if !q.is_finite() {
                     fault = fault.or(Some(Fault::NonFinite { joint: i }));
@@ -680,10 +741,15 @@ impl Walker {
                 self.t_sample[i] = t_sample;
             } else {
                 self.stale[i] += 1;
-                if self.stale[i] > self.cfg.safety.watchdog_ticks {
+                self.silent[i] += dt;
+                self.longest_dt[i] = self.longest_dt[i].max(dt);
+                // To the nearest tick (SafetyLimits::watchdog_ms).
+                if self.silent[i] - 0.5 * dt > self.cfg.safety.watchdog_ms * 1e-3 {
                     fault = fault.or(Some(Fault::Watchdog {
                         joint: i,
                         ticks: self.stale[i],
+                        silent_ms: self.silent[i] * 1e3,
+                        longest_period_ms: self.longest_dt[i] * 1e3,
                     }));
                 }
             }

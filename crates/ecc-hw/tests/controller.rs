@@ -23,7 +23,8 @@ fn walk_and_check(cfg: &AppConfig) -> ecc_hw::app::Outcome {
         ecc_hw::app::summary(&ecc_hw::app::Outcome {
             report: r.clone(),
             log: None,
-            truth: Some(truth)
+            truth: Some(truth),
+            robot_rt_warning: out.robot_rt_warning.clone(),
         })
     );
     assert_eq!(r.stop, StopReason::Duration, "{}", r.stop);
@@ -93,6 +94,89 @@ fn walks_the_virtual_robot_over_dynamixel() {
     walk_and_check(&cfg);
 }
 
+/// Whether this process may put a thread on SCHED_FIFO at `prio` (asked on a throw-away thread,
+/// so no test thread changes policy), and why not.
+fn fifo_permitted(prio: i32) -> Result<(), String> {
+    std::thread::spawn(move || {
+        let rep = ecc_hw::rt::setup_realtime(ecc_hw::rt::RtOptions {
+            fifo_priority: Some(prio),
+            mlockall: false,
+            cpu: None,
+        });
+        ecc_hw::rt::leave_realtime(&rep);
+        if rep.fifo_priority.is_some() {
+            Ok(())
+        } else {
+            Err(rep.warnings.join("; "))
+        }
+    })
+    .join()
+    .unwrap()
+}
+
+/// Issue 13, item 5: a busy machine does not stop the walk. One CPU-bound thread at normal
+/// priority per core spins beside the 10 s closed-loop walk over the pty, on each bus; with
+/// real-time scheduling (the default: the loop at SCHED_FIFO 80, the virtual robot's threads at
+/// 90) the walk reaches its duration. Without the permission the test cannot show anything
+/// (SCHED_OTHER shares the CPUs with the hogs; that the walk then falls over is the reason for
+/// real-time) and is skipped, saying why.
+#[test]
+fn walks_ten_seconds_beside_a_cpu_hog_on_every_core() {
+    let _one_at_a_time = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let robot_prio = ecc_hw::virtual_robot::VirtualRobotConfig::default().fifo_priority;
+    if let Err(why) = fifo_permitted(robot_prio) {
+        eprintln!("SKIPPED walks_ten_seconds_beside_a_cpu_hog_on_every_core: real-time scheduling is not granted here ({why})");
+        return;
+    }
+    let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
+    let stop = Arc::new(AtomicBool::new(false));
+    let hogs: Vec<_> = (0..cores)
+        .map(|_| {
+            let stop = Arc::clone(&stop);
+            std::thread::spawn(move || {
+                let mut x = 0u64;
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+                }
+                // The hogs are ordinary threads: prove it (a thread inherits its creator's policy).
+                ecc_hw::rt::current_scheduling()
+            })
+        })
+        .collect();
+    let mut results = Vec::new();
+    for bus in ["slcan", "dynamixel"] {
+        let mut cfg: AppConfig =
+            toml::from_str(&format!("duration = 10.0\n[virtual_robot]\nbus = \"{bus}\"")).unwrap();
+        cfg.no_log = true;
+        let out = execute(&cfg, Arc::new(AtomicBool::new(false))).unwrap();
+        results.push((bus, out));
+    }
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    for h in hogs {
+        assert_eq!(
+            h.join().unwrap().0,
+            libc::SCHED_OTHER,
+            "a hog was not at normal priority"
+        );
+    }
+    for (bus, out) in results {
+        let r = &out.report;
+        let truth = out.truth.unwrap();
+        eprintln!(
+            "{bus} beside {cores} hogs: {}; {} steps; period {}; wake-up {}",
+            r.stop, r.steps, r.period, r.wake
+        );
+        assert_eq!(r.rt.fifo_priority, Some(80), "{:?}", r.rt);
+        assert_eq!(out.robot_rt_warning, None);
+        assert_eq!(r.stop, StopReason::Duration, "{bus}: {}", r.stop);
+        assert!(
+            r.steps >= 10 && truth.outcome.is_none(),
+            "{bus}: {} steps, {truth}",
+            r.steps
+        );
+    }
+}
+
 #[test]
 fn bad_motor_configuration_is_refused_before_anything_opens() {
     let parse = |t: &str| toml::from_str::<AppConfig>(t);
@@ -130,6 +214,14 @@ fn bad_motor_configuration_is_refused_before_anything_opens() {
     check("[bus]\nbitrate = 42", "bus.bitrate");
     check("duration = -1.0", "duration");
     check("[walker.safety]\nwatchdog_ticks = 0", "watchdog_ticks");
+    // The old key is refused by name, with the new one (walker::SafetyLimits::watchdog_ms).
+    check(
+        "[walker.safety]\nwatchdog_ticks = 25",
+        "use walker.safety.watchdog_ms",
+    );
+    check("[walker.safety]\nwatchdog_ms = 0.0", "watchdog_ms");
+    check("[realtime]\nfifo_priority = 100", "realtime.fifo_priority");
+    check("[virtual_robot]\nfifo_priority = 120", "fifo_priority");
     check("[walker]\nmodel = { m_h = -3.0 }", "m_h");
     check("[virtual_robot]\nfeet = { inertia = 0.0 }", "feet.inertia");
 }

@@ -176,7 +176,7 @@ fn stop_time(r: &LoopReport) -> f64 {
 }
 
 fn watchdog(joint: usize) -> impl Fn(&StopReason) -> bool {
-    move |s| matches!(s, StopReason::Fault(Fault::Watchdog { joint: j, ticks: 26 }) if *j == joint)
+    move |s| matches!(s, StopReason::Fault(Fault::Watchdog { joint: j, ticks: 26, .. }) if *j == joint)
 }
 
 #[test]
@@ -394,9 +394,19 @@ fn a_bus_disconnect_stops_the_loop_promptly() {
 
 /// 1 % of replies dropped, 1 % late, 1 % corrupted, on every motor, for a minute of walking.
 #[test]
-fn soak_one_percent_random_faults_for_a_minute() {
+fn soak_one_percent_random_faults_for_a_minute_on_can() {
+    soak(Bus::Can);
+}
+
+#[test]
+fn soak_one_percent_random_faults_for_a_minute_on_dynamixel() {
+    soak(Bus::Dynamixel);
+}
+
+/// The 60 s soak on one bus (one test per bus, so that each can be run on its own).
+fn soak(bus: Bus) {
     let _g = serial();
-    for bus in BUSES {
+    {
         let dir = std::env::temp_dir().join(format!("ecc-faults-soak-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let log = dir.join("soak.mcap");

@@ -217,16 +217,31 @@ print(json.dumps({"counts": counts, "report": report}))
 fn a_silent_motor_trips_the_watchdog() {
     let (mut r, mut w) = robot(Script::SilentHip(300));
     let rep = run(&mut r, &mut w, &opts(2.0), &AtomicBool::new(false), &mut |_| {});
-    let wd = w.config().safety.watchdog_ticks;
-    assert_eq!(
-        rep.stop,
-        StopReason::Fault(Fault::Watchdog {
-            joint: 0,
-            ticks: wd + 1
-        })
-    );
-    // It held the last reading for exactly `watchdog_ticks` ticks, then stopped.
+    // 25 ms of silence at 1 ms: the 26th silent tick stops (SafetyLimits::watchdog_ms).
+    let wd = w.config().safety.watchdog_ms.round() as u32;
+    let StopReason::Fault(Fault::Watchdog {
+        joint: 0,
+        ticks,
+        silent_ms,
+        longest_period_ms,
+    }) = rep.stop
+    else {
+        panic!("{}", rep.stop)
+    };
+    assert_eq!(ticks, wd + 1);
+    // It held the last reading for exactly `watchdog_ms` of ticks, then stopped.
     assert_eq!(rep.ticks, 300 + wd as u64);
+    // The loop kept its period meanwhile: the stop blames the joint.
+    assert!(
+        silent_ms > 25.5 && longest_period_ms < silent_ms / 2.0,
+        "{}",
+        rep.stop
+    );
+    assert!(
+        rep.stop.to_string().contains("the joint is silent"),
+        "{}",
+        rep.stop
+    );
     assert_safe_stop(&r);
 }
 

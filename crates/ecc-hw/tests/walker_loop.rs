@@ -254,7 +254,10 @@ fn a_stall_of_thirty_or_sixty_ms_mid_step_does_not_lose_the_swing_foot() {
                         r.steps, r.max_psi, r.max_dpsi
                     );
                     assert!(r.end.is_none(), "{what}: {}", r.end.unwrap());
-                    assert!(r.max_psi < 0.05 && r.max_dpsi < 3.0, "{what}: the swing foot was lost");
+                    assert!(
+                        r.max_psi < 0.05 && r.max_dpsi < 3.0,
+                        "{what}: the swing foot was lost"
+                    );
                     assert!(r.steps >= 9, "{what}: {} steps", r.steps);
                 }
             }

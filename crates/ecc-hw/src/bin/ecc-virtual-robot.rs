@@ -120,6 +120,11 @@ fn run(args: &Args) -> Result<(), Box<dyn Error>> {
     let signals = SignalFd::with_flags(&mask, SfdFlags::SFD_NONBLOCK)?;
 
     let robot = VirtualRobot::spawn(cfg)?;
+    match robot.realtime() {
+        Ok(Some(p)) => eprintln!("ecc-virtual-robot: threads on SCHED_FIFO {p}"),
+        Ok(None) => {}
+        Err(w) => eprintln!("ecc-virtual-robot: warning: {w}"),
+    }
     {
         let mut out = io::stdout().lock();
         writeln!(out, "{}", robot.path().display())?;

@@ -104,6 +104,10 @@ pub struct VirtualRobotConfig {
     pub bus: VirtualBus,
     /// The servos of `bus = "dynamixel"` ([`super::dxl_device`]).
     pub dynamixel: DynamixelServosConfig,
+    /// SCHED_FIFO priority of the robot's threads (plant, device, writer) when permitted, 1–99;
+    /// 0 runs them on SCHED_OTHER. Hardware is never late, so the robot that stands in for it
+    /// runs above the controller (default 90, the loop's default is 80).
+    pub fifo_priority: i32,
 }
 
 impl Default for VirtualRobotConfig {
@@ -121,6 +125,7 @@ impl Default for VirtualRobotConfig {
             faults: FaultsConfig::default(),
             bus: VirtualBus::default(),
             dynamixel: DynamixelServosConfig::default(),
+            fifo_priority: 90,
         }
     }
 }
@@ -435,6 +440,7 @@ impl VirtualRobotConfig {
         self.faults.validate()?;
         self.dynamixel.validate()?;
         check("mismatch", self.mismatch, 0.0, 0.5, "")?;
+        check("fifo_priority", f64::from(self.fifo_priority), 0.0, 99.0, "")?;
 
         let f = &self.feet;
         check("feet.mass", f.mass, 0.0, 10.0, "kg")?;

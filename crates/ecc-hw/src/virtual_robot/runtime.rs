@@ -231,6 +231,7 @@ impl VirtualRobot {
             path: pty.path().to_path_buf(),
             pty: Some(pty),
             config: cfg,
+            rt: Ok(None),
         };
         // On an error the handle's Drop stops and joins the threads already started.
         let s = Arc::clone(&shared);
@@ -239,6 +240,7 @@ impl VirtualRobot {
         handle.spawn_thread("vr-writer", move || writer_loop(&s, &writer, &flusher, &rx))?;
         let s = shared;
         handle.spawn_thread("vr-plant", move || plant_loop(&s))?;
+        handle.rt = handle.raise_priority();
         Ok(handle)
     }
 }
@@ -252,6 +254,8 @@ pub struct VirtualRobotHandle {
     /// Closed only after the threads are joined.
     pty: Option<Pty>,
     config: VirtualRobotConfig,
+    /// The threads' SCHED_FIFO priority, or why it was refused.
+    rt: Result<Option<i32>, String>,
 }
 
 impl std::fmt::Debug for Shared {
@@ -274,6 +278,32 @@ impl VirtualRobotHandle {
             .map_err(io_err("starting a thread"))?;
         self.threads.push(t);
         Ok(())
+    }
+
+    /// Puts every thread on SCHED_FIFO at the configured priority (module docs of
+    /// [`super`]), stopping at the first refusal (the permission is the same for every thread).
+    fn raise_priority(&self) -> Result<Option<i32>, String> {
+        use std::os::unix::thread::JoinHandleExt as _;
+        let prio = self.config.fifo_priority;
+        if prio == 0 {
+            return Ok(None);
+        }
+        for t in &self.threads {
+            crate::rt::set_thread_fifo(t.as_pthread_t(), prio).map_err(|e| {
+                format!(
+                    "SCHED_FIFO priority {prio} for its threads not granted ({e}); they run on \
+                     SCHED_OTHER and a busy machine can starve them; {}",
+                    crate::rt::HOW_TO_GRANT
+                )
+            })?;
+        }
+        Ok(Some(prio))
+    }
+
+    /// The priority its threads run at (`None`: SCHED_OTHER as configured), or why the
+    /// configured one was refused.
+    pub fn realtime(&self) -> Result<Option<i32>, String> {
+        self.rt.clone()
     }
 
     /// The pty slave's path (`/dev/pts/N`): open it as the serial port of an SLCAN adapter.

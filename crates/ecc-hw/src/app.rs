@@ -844,7 +844,7 @@ pub fn summary(out: &Outcome) -> String {
     let r = &out.report;
     let mut s = String::new();
     let mut line = |k: &str, v: String| s.push_str(&format!("{k:<14}{v}\n"));
-    line("stopped", r.stop.to_string());
+    line("stopped", r.stop_message());
     line(
         "walked",
         format!(

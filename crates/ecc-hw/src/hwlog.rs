@@ -252,7 +252,7 @@ fn drain<W: std::io::Write + std::io::Seek>(
 /// The report as JSON (the `/loop_report` message and `--json` output).
 pub fn report_json(r: &LoopReport, dropped: u64) -> serde_json::Value {
     json!({
-        "stop": r.stop.to_string(),
+        "stop": r.stop_message(),
         "normal_stop": r.stop.is_normal(),
         "ticks": r.ticks,
         "elapsed": r.elapsed,

@@ -194,4 +194,12 @@ pub trait Actuators: ErrorType {
     /// every joint with a new reading, and the returned [`Fresh`] says which. Joints without a
     /// new reading keep their previous value in `out`.
     fn read(&mut self, out: &mut [JointReading]) -> Result<Fresh, Self::Error>;
+
+    /// What the fault code `code` of `joint`'s reading means, when the motor can say more than
+    /// the code (a DYNAMIXEL alert: its Hardware Error Status). Called once, after the loop
+    /// stopped on that fault; may wait for the bus. `None`: nothing more to say.
+    fn fault_detail(&mut self, joint: usize, code: u8) -> Option<String> {
+        let _ = (joint, code);
+        None
+    }
 }

@@ -248,9 +248,23 @@ pub struct LoopReport {
     pub rt: RtReport,
     /// The error of the final `disable()`, if any (the motors may still be enabled!).
     pub disable_error: Option<String>,
+    /// What the motor said its fault was, after a [`Fault::Motor`] stop
+    /// ([`Actuators::fault_detail`]).
+    pub fault_detail: Option<String>,
 }
 
 impl LoopReport {
+    /// Why the loop ended, for people: [`StopReason`]'s text, with a motor fault named as the
+    /// motor named it (a DYNAMIXEL servo's hardware error instead of its status byte).
+    pub fn stop_message(&self) -> String {
+        match (&self.stop, &self.fault_detail) {
+            (StopReason::Fault(Fault::Motor { joint, .. }), Some(d)) => {
+                format!("safety stop: {} reported {d}", crate::robot::JOINT_NAMES[*joint])
+            }
+            (s, _) => s.to_string(),
+        }
+    }
+
     /// Mean walking speed, m/s.
     pub fn speed(&self) -> f64 {
         if self.elapsed > 0.0 {
@@ -308,6 +322,7 @@ pub fn run_with_link<A: Actuators>(
         ranges: Ranges::default(),
         rt,
         disable_error: None,
+        fault_detail: None,
     };
     if let Err(e) = act.enable() {
         report.stop = StopReason::EnableFailed(e.to_string());
@@ -453,6 +468,9 @@ pub fn run_with_link<A: Actuators>(
     // no torque), then disable every motor.
     let _ = act.command_torque(&[Torque::ZERO; JOINTS]);
     report.disable_error = act.disable().err().map(|e| e.to_string());
+    if let StopReason::Fault(Fault::Motor { joint, code }) = stop_reason {
+        report.fault_detail = act.fault_detail(joint, code);
+    }
     report.stop = stop_reason;
     report.elapsed = now_ns().saturating_sub(t_start) as f64 * 1e-9;
     report.steps = walker.steps();

@@ -63,6 +63,15 @@ impl Bus {
     /// The fault code a reading carries when the motor reports error `code`: the MIT reply's
     /// error byte itself; on DYNAMIXEL the status packet's error byte, whose alert bit (0x80)
     /// says the code is waiting in Hardware Error Status (70).
+    /// The motor error the tests inject: any byte on MIT (code 2), a Hardware Error Status bit
+    /// on DYNAMIXEL (0x04, overheating: bit 1 is unused on the X series).
+    fn injected_code(self) -> u8 {
+        match self {
+            Bus::Can => 2,
+            Bus::Dynamixel => 0x04,
+        }
+    }
+
     fn reported_code(self, code: u8) -> u8 {
         match self {
             Bus::Can => code,
@@ -287,9 +296,10 @@ fn a_motor_error_stops_at_once_through_the_program() {
         std::fs::create_dir_all(&dir).unwrap();
         let text = format!(
             "duration = 3.0\nlog = {:?}\n[virtual_robot]\nbus = \"{}\"\n\
-             [virtual_robot.faults.error]\nmotors = [1]\nat = 1.0\ncode = 2\n",
+             [virtual_robot.faults.error]\nmotors = [1]\nat = 1.0\ncode = {}\n",
             dir.join("error.mcap"),
-            if bus == Bus::Can { "slcan" } else { "dynamixel" }
+            if bus == Bus::Can { "slcan" } else { "dynamixel" },
+            bus.injected_code(),
         );
         let cfg: AppConfig = toml::from_str(&text).unwrap();
         let out = execute(&cfg, Arc::new(AtomicBool::new(false))).unwrap();
@@ -303,9 +313,19 @@ fn a_motor_error_stops_at_once_through_the_program() {
             r.report.stop,
             StopReason::Fault(Fault::Motor {
                 joint: 1,
-                code: bus.reported_code(2)
+                code: bus.reported_code(bus.injected_code())
             })
         );
+        // The stop names the error: on DYNAMIXEL read back from the servo's Hardware Error
+        // Status (70), whose 0x04 is an overheating error; an MIT motor has only its code.
+        let msg = r.report.stop_message();
+        match bus {
+            Bus::Can => assert_eq!(msg, "safety stop: ankle_a reported fault code 2"),
+            Bus::Dynamixel => assert_eq!(
+                msg,
+                "safety stop: ankle_a reported a hardware error: overheating error (Hardware Error Status 0x04)"
+            ),
+        }
         assert!(stop_time(&r.report) < 1.05, "{}", stop_time(&r.report));
         assert_eq!(
             r.report.faults.motor_faults[1], 1,

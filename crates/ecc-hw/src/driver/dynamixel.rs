@@ -108,6 +108,51 @@ pub mod addr {
     pub const PRESENT_TEMPERATURE: u16 = 146;
 }
 
+/// Hardware Error Status (70) of the X series (ROBOTIS e-manual, control table): one bit per
+/// error the servo detected, kept until a REBOOT; an error that the Shutdown item (63, default
+/// 0x34: overload, electrical shock, overheating) selects also clears Torque Enable. Bits 1, 6 and
+/// 7 are unused and always 0. While any bit is set, every status packet carries the alert bit
+/// (0x80) of its error byte.
+pub mod hardware_error {
+    /// Input voltage outside the configured operating range.
+    pub const INPUT_VOLTAGE: u8 = 0x01;
+    /// Internal temperature above the configured limit.
+    pub const OVERHEATING: u8 = 0x04;
+    /// The motor encoder malfunctions.
+    pub const MOTOR_ENCODER: u8 = 0x08;
+    /// An electrical shock on the circuit, or too little power to drive the motor.
+    pub const ELECTRICAL_SHOCK: u8 = 0x10;
+    /// A persistent load beyond the maximum output.
+    pub const OVERLOAD: u8 = 0x20;
+    /// Every bit the register can hold.
+    pub const ALL: u8 = INPUT_VOLTAGE | OVERHEATING | MOTOR_ENCODER | ELECTRICAL_SHOCK | OVERLOAD;
+
+    const NAMES: [(u8, &str); 5] = [
+        (INPUT_VOLTAGE, "input voltage error"),
+        (OVERHEATING, "overheating error"),
+        (MOTOR_ENCODER, "motor encoder error"),
+        (ELECTRICAL_SHOCK, "electrical shock error"),
+        (OVERLOAD, "overload error"),
+    ];
+
+    /// The errors `status` names, e.g. `"overheating error + overload error (Hardware Error
+    /// Status 0x24)"`; bits the X series does not define are shown as such.
+    pub fn describe(status: u8) -> String {
+        let mut names: Vec<&str> = NAMES
+            .iter()
+            .filter(|(bit, _)| status & bit != 0)
+            .map(|(_, n)| *n)
+            .collect();
+        if status & !ALL != 0 {
+            names.push("undefined bits");
+        }
+        if names.is_empty() {
+            names.push("no error recorded");
+        }
+        format!("{} (Hardware Error Status 0x{status:02X})", names.join(" + "))
+    }
+}
+
 /// Operating Mode value of current (torque) control.
 pub const CURRENT_CONTROL_MODE: u8 = 0;
 /// Bytes one SYNC_READ reads per servo: Present Current, Velocity, Position.
@@ -942,6 +987,21 @@ impl<P: Read + Write> DynamixelActuators<P> {
         }
     }
 
+    /// Reads servo `joint`'s Hardware Error Status (70): which errors its alert bit stands for
+    /// ([`hardware_error::describe`]). A setup-style request that waits for the reply, not for
+    /// the 1 ms loop.
+    ///
+    /// # Errors
+    /// [`DynamixelError::NoReply`], [`DynamixelError::Status`], port errors.
+    pub fn hardware_error_status(&mut self, joint: usize) -> Result<u8, DynamixelError> {
+        let read = Instruction::Read {
+            address: addr::HARDWARE_ERROR_STATUS,
+            length: 1,
+        };
+        let r = self.transact(joint, &read, "READ Hardware Error Status")?;
+        Ok(r.data().first().copied().unwrap_or(0))
+    }
+
     fn write_item(
         &mut self,
         i: usize,
@@ -1200,6 +1260,19 @@ impl<P: Read + Write> Actuators for DynamixelActuators<P> {
         Ok(())
     }
 
+    /// A status error byte with the alert bit: reads Hardware Error Status (70) and names the
+    /// errors.
+    fn fault_detail(&mut self, joint: usize, code: u8) -> Option<String> {
+        if code & 0x80 == 0 || joint >= self.servos.len() {
+            return None;
+        }
+        self.outstanding = 0;
+        Some(match self.hardware_error_status(joint) {
+            Ok(status) => format!("a hardware error: {}", hardware_error::describe(status)),
+            Err(e) => format!("a hardware error (alert bit), Hardware Error Status unreadable: {e}"),
+        })
+    }
+
     /// Takes the status packets that have arrived (at most `max_bytes_per_read` bytes) and
     /// reports the newest feedback of each servo. Real-time safe.
     ///
@@ -1221,6 +1294,23 @@ impl<P: Read + Write> Actuators for DynamixelActuators<P> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn hardware_error_status_is_named_bit_by_bit() {
+        use hardware_error::*;
+        assert_eq!(
+            describe(OVERHEATING | OVERLOAD),
+            "overheating error + overload error (Hardware Error Status 0x24)"
+        );
+        assert_eq!(
+            describe(INPUT_VOLTAGE),
+            "input voltage error (Hardware Error Status 0x01)"
+        );
+        assert_eq!(describe(0x02), "undefined bits (Hardware Error Status 0x02)");
+        assert_eq!(describe(0), "no error recorded (Hardware Error Status 0x00)");
+        // The e-manual's five bits, and no other.
+        assert_eq!(ALL, 0b0011_1101);
+    }
     use crate::protocol::dynamixel::{inst, PacketWriter, Status};
     use std::collections::VecDeque;
 

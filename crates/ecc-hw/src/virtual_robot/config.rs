@@ -441,6 +441,19 @@ impl VirtualRobotConfig {
         self.dynamixel.validate()?;
         check("mismatch", self.mismatch, 0.0, 0.5, "")?;
         check("fifo_priority", f64::from(self.fifo_priority), 0.0, 99.0, "")?;
+        if self.bus == VirtualBus::Dynamixel {
+            use crate::driver::dynamixel::hardware_error;
+            let code = self.faults.error.as_ref().map_or(1, |e| e.code.unwrap_or(1));
+            if code & !hardware_error::ALL != 0 {
+                return Err(ConfigError::invalid(
+                    "faults.error.code",
+                    format!(
+                        "0x{code:02X} is no Hardware Error Status of an X-series servo (bits 0x01 input \
+                         voltage, 0x04 overheating, 0x08 motor encoder, 0x10 electrical shock, 0x20 overload)"
+                    ),
+                ));
+            }
+        }
 
         let f = &self.feet;
         check("feet.mass", f.mass, 0.0, 10.0, "kg")?;
@@ -644,6 +657,12 @@ mod tests {
             ("[motors]\nreply_latency_us = 2000000", "motors.reply_latency_us"),
             ("[falls]\nfriction = -1.0", "falls.friction"),
             ("slope = 0.5", "slope"),
+            ("fifo_priority = 100", "fifo_priority"),
+            // Bit 1 of Hardware Error Status is unused on the X series.
+            (
+                "bus = \"dynamixel\"\n[faults.error]\ncode = 2",
+                "faults.error.code",
+            ),
         ];
         for (text, field) in cases {
             let e = VirtualRobotConfig::from_toml_str(text).unwrap_err();

@@ -52,6 +52,7 @@ use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::Deserialize;
 
+use crate::driver::dynamixel::hardware_error;
 use crate::protocol::dynamixel::{
     inst, wire_time, ErrorNumber, Instruction, PacketParser, ParseError, Status, StatusError, BAUD_RATES,
     BROADCAST_ID, MAX_ID, STATUS_OVERHEAD,
@@ -416,6 +417,8 @@ pub struct DxlDevice {
     /// The plant's time since its release when the bytes being handled arrived (`None`: held),
     /// the clock of the fault windows for every answer.
     fault_time: Option<f64>,
+    /// A servo turned its torque off (Shutdown) since the plant's laws were last set.
+    shut_down: bool,
 }
 
 impl DxlDevice {
@@ -434,6 +437,7 @@ impl DxlDevice {
             counters: DxlCounters::default(),
             faults: FaultInjector::new(&cfg.faults, Wire::Binary),
             fault_time: None,
+            shut_down: false,
         }
     }
 
@@ -652,7 +656,16 @@ impl DxlDevice {
         let code = self.faults.error_code(i, t);
         let s = &mut self.servos[i];
         let t = &mut s.table;
-        t[70] = code.unwrap_or(0);
+        // Hardware Error Status (70) as on an X-series servo (driver::dynamixel::hardware_error):
+        // an error stays recorded until a REBOOT (which these servos do not implement: until the
+        // robot restarts), and one the Shutdown item (63) selects turns the torque off.
+        if let Some(c) = code {
+            t[70] |= c & hardware_error::ALL;
+            if c & t[63] != 0 && t[TORQUE_ENABLE] == 1 {
+                t[TORQUE_ENABLE] = 0;
+                self.shut_down = true;
+            }
+        }
         t[120..122].copy_from_slice(&tick.to_le_bytes());
         t[122] = moving;
         t[126..128].copy_from_slice(&current.to_le_bytes());
@@ -826,6 +839,9 @@ impl DxlDevice {
                 }
             }
             (_, None) => {}
+        }
+        if std::mem::take(&mut self.shut_down) {
+            rt.plant_mut().set_laws(self.laws());
         }
     }
 }

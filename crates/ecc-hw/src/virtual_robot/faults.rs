@@ -15,7 +15,7 @@
 //! | `drop` | not sent | |
 //! | `corrupt` | sent damaged so the host's parser must reject it: text — one character replaced by `?` or the line cut short (at least 5 characters, so no shorter valid line remains); binary — one byte flipped (the CRC fails) or the packet cut short | |
 //! | `late` | sent `delay_ms` later than normal | `delay_ms` (5) |
-//! | `error` | carries the motor error code `code` (MIT: the 8-byte reply's last byte, sent as an 8-byte reply even if the robot normally sends 6; Dynamixel: the status packet's alert/error) | `code` (1) |
+//! | `error` | carries the motor error code `code` (MIT: the 8-byte reply's last byte, sent as an 8-byte reply even if the robot normally sends 6; DYNAMIXEL: bits of the servo's Hardware Error Status (70) — 0x01, 0x04, 0x08, 0x10, 0x20 only — kept until the robot restarts, with the alert bit on every status packet; one the Shutdown item selects turns the torque off) | `code` (1) |
 //! | `stuck` | reports the position of the last unaffected reply (a frozen encoder) | |
 //! | `jump` | reports the position plus `offset` rad (an encoder that slipped) | `offset` (0.5) |
 //! | `silent` | not sent: the motor's transmitter is dead; it still obeys what it receives (so it can still be disabled) | |

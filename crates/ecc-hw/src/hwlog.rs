@@ -243,7 +243,7 @@ fn drain<W: std::io::Write + std::io::Seek>(
 /// The report as JSON (the `/loop_report` message and `--json` output).
 pub fn report_json(r: &LoopReport, dropped: u64) -> serde_json::Value {
     json!({
-        "stop": r.stop.to_string(),
+        "stop": r.stop_message(),
         "normal_stop": r.stop.is_normal(),
         "ticks": r.ticks,
         "elapsed": r.elapsed,
@@ -251,6 +251,7 @@ pub fn report_json(r: &LoopReport, dropped: u64) -> serde_json::Value {
         "distance": r.distance,
         "speed": r.speed(),
         "period": r.period,
+        "wake": r.wake,
         "compute": r.compute,
         "overruns": r.overruns,
         "skipped": r.skipped,
@@ -263,6 +264,7 @@ pub fn report_json(r: &LoopReport, dropped: u64) -> serde_json::Value {
         "sched_fifo": r.rt.fifo_priority,
         "mlocked": r.rt.mlocked,
         "cpu": r.rt.cpu,
+        "rt_warnings": r.rt.warnings,
         "disable_error": r.disable_error,
     })
 }

@@ -20,11 +20,13 @@ use ecc_core::contact::contact;
 
 use crate::motor::{Actuators, Error as _, ErrorKind, Fresh, JointReading, Torque};
 use crate::robot::JOINTS;
-use crate::rt::{now_ns, setup_realtime, Histogram, LatencySummary, RtOptions, RtReport, Ticker};
+use crate::rt::{
+    leave_realtime, now_ns, setup_realtime, Histogram, LatencySummary, RtOptions, RtReport, Ticker,
+};
 use crate::walker::{Fault, Walker, WalkerSample};
 
 /// Loop settings.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy)]
 pub struct LoopOptions {
     /// The period (1 ms in the paper).
     pub period: Duration,
@@ -34,6 +36,14 @@ pub struct LoopOptions {
     pub rt: RtOptions,
     /// Consecutive failed bus reads or writes tolerated before the loop stops.
     pub max_bus_errors: u32,
+    /// Told each line of a refused real-time request, once, before the first tick
+    /// ([`warn_on_stderr`] by default).
+    pub warn: fn(&str),
+}
+
+/// Prints a warning on stderr (the default [`LoopOptions::warn`]).
+pub fn warn_on_stderr(w: &str) {
+    eprintln!("warning: {w}");
 }
 
 impl Default for LoopOptions {
@@ -43,6 +53,7 @@ impl Default for LoopOptions {
             duration: Duration::from_secs(20),
             rt: RtOptions::default(),
             max_bus_errors: 20,
+            warn: warn_on_stderr,
         }
     }
 }
@@ -215,6 +226,8 @@ pub struct LoopReport {
     pub distance: f64,
     /// Measured periods.
     pub period: LatencySummary,
+    /// Wake-up latency: actual wake-up − deadline (cyclictest's measure).
+    pub wake: LatencySummary,
     /// Per-tick read + update + write time.
     pub compute: LatencySummary,
     /// Ticks that woke a whole period or more late.
@@ -235,9 +248,23 @@ pub struct LoopReport {
     pub rt: RtReport,
     /// The error of the final `disable()`, if any (the motors may still be enabled!).
     pub disable_error: Option<String>,
+    /// What the motor said its fault was, after a [`Fault::Motor`] stop
+    /// ([`Actuators::fault_detail`]).
+    pub fault_detail: Option<String>,
 }
 
 impl LoopReport {
+    /// Why the loop ended, for people: [`StopReason`]'s text, with a motor fault named as the
+    /// motor named it (a DYNAMIXEL servo's hardware error instead of its status byte).
+    pub fn stop_message(&self) -> String {
+        match (&self.stop, &self.fault_detail) {
+            (StopReason::Fault(Fault::Motor { joint, .. }), Some(d)) => {
+                format!("safety stop: {} reported {d}", crate::robot::JOINT_NAMES[*joint])
+            }
+            (s, _) => s.to_string(),
+        }
+    }
+
     /// Mean walking speed, m/s.
     pub fn speed(&self) -> f64 {
         if self.elapsed > 0.0 {
@@ -274,6 +301,9 @@ pub fn run_with_link<A: Actuators>(
     link: &mut dyn FnMut(&A) -> u64,
 ) -> LoopReport {
     let rt = setup_realtime(opts.rt);
+    for w in &rt.warnings {
+        (opts.warn)(w);
+    }
     let mut report = LoopReport {
         stop: StopReason::Duration,
         ticks: 0,
@@ -281,6 +311,7 @@ pub fn run_with_link<A: Actuators>(
         steps: 0,
         distance: 0.0,
         period: LatencySummary::default(),
+        wake: LatencySummary::default(),
         compute: LatencySummary::default(),
         overruns: 0,
         skipped: 0,
@@ -291,14 +322,17 @@ pub fn run_with_link<A: Actuators>(
         ranges: Ranges::default(),
         rt,
         disable_error: None,
+        fault_detail: None,
     };
     if let Err(e) = act.enable() {
         report.stop = StopReason::EnableFailed(e.to_string());
         report.disable_error = act.disable().err().map(|e| e.to_string());
+        leave_realtime(&report.rt);
         return report;
     }
 
     let mut period_h = Histogram::new();
+    let mut wake_h = Histogram::new();
     let mut compute_h = Histogram::new();
     let mut readings = [JointReading::default(); JOINTS];
     let mut bus_streak = 0u32;
@@ -309,6 +343,8 @@ pub fn run_with_link<A: Actuators>(
     let mut first = true;
     let mut stale_run = [0u32; JOINTS];
     let mut corrupt_seen = link(act);
+    // When the previous tick's commands (and with them the requests the replies answer) went out.
+    let mut t_written = t_start;
 
     let stop_reason = loop {
         let tick = ticker.wait();
@@ -363,14 +399,20 @@ pub fn run_with_link<A: Actuators>(
         corrupt_seen = corrupt;
         fc.corrupt_frames += new_corrupt;
         tf.corrupt_frames = u32::try_from(new_corrupt).unwrap_or(u32::MAX);
-        // The replies answer the previous tick's commands: they are one period old.
-        let out = walker.tick(&readings, fresh, dt, dt);
+        let age = if first {
+            period_s
+        } else {
+            reply_age(t0, t_written, dt)
+        };
+        let out = walker.tick(&readings, fresh, dt, age);
         let write = act.command_torque(&out.torques);
         let t1 = now_ns();
+        t_written = t1;
         compute_h.record(t1.saturating_sub(t0));
         if !first {
             period_h.record(tick.period_ns);
         }
+        wake_h.record(tick.late_ns);
         first = false;
         report.ticks += 1;
         report.overruns = ticker.overruns();
@@ -426,13 +468,36 @@ pub fn run_with_link<A: Actuators>(
     // no torque), then disable every motor.
     let _ = act.command_torque(&[Torque::ZERO; JOINTS]);
     report.disable_error = act.disable().err().map(|e| e.to_string());
+    if let StopReason::Fault(Fault::Motor { joint, code }) = stop_reason {
+        report.fault_detail = act.fault_detail(joint, code);
+    }
     report.stop = stop_reason;
     report.elapsed = now_ns().saturating_sub(t_start) as f64 * 1e-9;
     report.steps = walker.steps();
     report.distance = walker.distance();
+    leave_realtime(&report.rt);
     report.period = period_h.summary();
+    report.wake = wake_h.summary();
     report.compute = compute_h.summary();
     report
+}
+
+/// How old the replies read at a tick that woke at `now_ns` are, s, when the previous tick's
+/// write finished at `written_ns` and the period that ended now is `period` s.
+///
+/// Both buses are request–reply: the MIT motors answer each torque command, the DYNAMIXEL
+/// servos the SYNC_READ sent with each SYNC_WRITE. A reply therefore describes the machine when
+/// the previous write reached it, not one period ago. The two differ after a stall *inside* a
+/// tick (the thread preempted between its read and its write): the commands left late, their
+/// replies are fresh at the next wake although the period was the whole stall. Telling the
+/// walker they were a period old made it carry the swing foot's angle forward over the stall
+/// with its filtered velocity and feed the velocity filter the wrong interval; the swing-ankle
+/// hold then drove the light foot into a spin (+49 rad/s seen in the 60 s soak, reproduced by
+/// `tests/walker_loop.rs`). The age is never longer than the period (a reply cannot predate
+/// the previous tick's wake-up by more than that).
+pub fn reply_age(now_ns: u64, written_ns: u64, period: f64) -> f64 {
+    let age = now_ns.saturating_sub(written_ns) as f64 * 1e-9;
+    age.min(period)
 }
 
 fn accumulate(r: &mut Ranges, walker: &Walker, s: &WalkerSample) {

@@ -40,36 +40,53 @@ impl ParamError {
     }
 }
 
+/// A number in a message: as typed for ordinary magnitudes (`0.05`, `1000000`), in exponent form
+/// for huge or tiny ones (`1e308`, not a 309-digit number; `1e-7`).
+#[derive(Debug, Clone, Copy)]
+pub struct Num(pub f64);
+
+impl fmt::Display for Num {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let a = self.0.abs();
+        if self.0.is_finite() && self.0 != 0.0 && !(1e-4..1e15).contains(&a) {
+            write!(f, "{:e}", self.0)
+        } else {
+            write!(f, "{}", self.0)
+        }
+    }
+}
+
 impl fmt::Display for ParamError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let u = if self.unit.is_empty() { "" } else { " " };
+        let (value, lo, hi) = (Num(self.value), Num(self.range.0), Num(self.range.1));
         match self.kind {
             ParamErrorKind::NonFinite => {
                 write!(
                     f,
                     "parameter `{}` = {}: must be a finite number",
-                    self.field, self.value
+                    self.field, value
                 )
             }
             ParamErrorKind::NotPositive => write!(
                 f,
                 "parameter `{}` = {}{u}{}: must be greater than zero",
-                self.field, self.value, self.unit
+                self.field, value, self.unit
             ),
             ParamErrorKind::Negative => write!(
                 f,
                 "parameter `{}` = {}{u}{}: must not be negative",
-                self.field, self.value, self.unit
+                self.field, value, self.unit
             ),
             ParamErrorKind::OutOfRange => write!(
                 f,
                 "parameter `{}` = {}{u}{}: must lie in [{}, {}]",
-                self.field, self.value, self.unit, self.range.0, self.range.1
+                self.field, value, self.unit, lo, hi
             ),
             ParamErrorKind::LengthMismatch => write!(
                 f,
                 "parameter `{}` = {}{u}{}: must equal a + b = {} (leg length is a + b)",
-                self.field, self.value, self.unit, self.range.0
+                self.field, value, self.unit, lo
             ),
         }
     }

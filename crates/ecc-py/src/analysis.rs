@@ -13,8 +13,8 @@ use ecc_core::error::{ParamError, ParamErrorKind};
 use ecc_core::model::compass::CompassModel;
 use ecc_sim::hybrid::SimConfig;
 use ecc_sim::poincare::{
-    self, section_of as section_of_state, state_from_section as state_of_section, FixedPoint, MapError,
-    PoincareConfig, SectionPoint,
+    self, section_of as section_of_state, state_from_section as state_of_section, FixedPoint, GaitCriteria,
+    MapError, PoincareConfig, SectionPoint,
 };
 use ecc_sim::scenario::Scenario;
 use nalgebra::{Complex, Matrix3, Vector3};
@@ -267,6 +267,35 @@ impl PyFixedPoint {
     fn is_stable(&self) -> bool {
         self.inner.is_stable()
     }
+    /// Whether this fixed point is a walking gait: steps of at least 1 cm at a mean speed of at
+    /// least 1 cm/s (`walking_verdict` takes other bounds). A fixed point below them is
+    /// degenerate (e.g. the passive walker on level ground creeping to rest, 0.08 mm steps).
+    #[getter]
+    fn walking(&self) -> bool {
+        self.inner.walking(&GaitCriteria::default()).is_ok()
+    }
+    /// Why this fixed point is not a walking gait by the default bounds (`None` when it is).
+    #[getter]
+    fn walking_reason(&self) -> Option<String> {
+        self.inner.walking(&GaitCriteria::default()).err()
+    }
+    /// `(walking, reason)` by the given bounds: the shortest step (m) and the slowest mean speed
+    /// (m/s) that count as walking; `reason` is `None` when walking.
+    #[pyo3(signature = (*, min_step_length = GaitCriteria::MIN_STEP_LENGTH, min_speed = GaitCriteria::MIN_SPEED))]
+    fn walking_verdict(&self, min_step_length: f64, min_speed: f64) -> Result<(bool, Option<String>)> {
+        for (name, v) in [("min_step_length", min_step_length), ("min_speed", min_speed)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::Value(format!(
+                    "`{name}` must be a finite number >= 0, not {v:e}"
+                )));
+            }
+        }
+        let r = self.inner.walking(&GaitCriteria {
+            min_step_length,
+            min_speed,
+        });
+        Ok((r.is_ok(), r.err()))
+    }
     fn __repr__(&self) -> String {
         let x = &self.inner.x;
         format!(
@@ -276,10 +305,11 @@ impl PyFixedPoint {
             x[2],
             self.inner.period,
             self.inner.spectral_radius(),
-            if self.inner.is_stable() {
-                "stable"
-            } else {
-                "unstable"
+            match (self.inner.is_stable(), self.walking()) {
+                (true, true) => "stable",
+                (false, true) => "unstable",
+                (true, false) => "stable, not walking",
+                (false, false) => "unstable, not walking",
             }
         )
     }

@@ -242,6 +242,57 @@ impl FixedPoint {
     }
 }
 
+/// What a fixed point must be to count as a walking gait. A fixed point of the return map is
+/// any periodic motion through the heel-strike section, including degenerate ones: the passive
+/// walker on level ground has a "stable" fixed point with steps of a tenth of a millimetre (it
+/// comes to rest, scuffing its feet). The defaults — 1 cm steps and 1 cm/s — are far below every
+/// gait of the paper (steps of 0.2–0.4 m at 0.3–0.6 m/s) and far above such creeping.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GaitCriteria {
+    /// Shortest step that counts, m (default [`GaitCriteria::MIN_STEP_LENGTH`]).
+    pub min_step_length: f64,
+    /// Slowest mean speed that counts, m/s (default [`GaitCriteria::MIN_SPEED`]).
+    pub min_speed: f64,
+}
+
+impl GaitCriteria {
+    /// Default shortest step, m.
+    pub const MIN_STEP_LENGTH: f64 = 0.01;
+    /// Default slowest speed, m/s.
+    pub const MIN_SPEED: f64 = 0.01;
+}
+
+impl Default for GaitCriteria {
+    fn default() -> Self {
+        Self {
+            min_step_length: Self::MIN_STEP_LENGTH,
+            min_speed: Self::MIN_SPEED,
+        }
+    }
+}
+
+impl FixedPoint {
+    /// Whether this fixed point is a walking gait by `c`: `Ok(())`, or why not in words.
+    ///
+    /// # Errors
+    /// The reason, e.g. "step length 8.4e-5 m is below 0.01 m".
+    pub fn walking(&self, c: &GaitCriteria) -> Result<(), String> {
+        if !(self.length >= c.min_step_length) {
+            return Err(format!(
+                "step length {:.3e} m is below {} m",
+                self.length, c.min_step_length
+            ));
+        }
+        if !(self.speed >= c.min_speed) {
+            return Err(format!(
+                "mean speed {:.3e} m/s is below {} m/s",
+                self.speed, c.min_speed
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Eigenvalues (by decreasing modulus) and singular values (decreasing) of a 3×3 matrix.
 pub fn spectrum(j: &Matrix3<f64>) -> ([Complex<f64>; 3], [f64; 3]) {
     let ev = j.complex_eigenvalues();

@@ -299,8 +299,39 @@ struct ControllerSpec {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct InitialSpec {
-    theta: [f64; 2],
-    dtheta: [f64; 2],
+    // Read as any array and checked by `pair`: serde's fixed-size arrays ignore extra items in
+    // TOML, so `[-0.2, 0.2, "x"]` would be taken as `[-0.2, 0.2]`.
+    theta: Vec<toml::Value>,
+    dtheta: Vec<toml::Value>,
+}
+
+/// Exactly two numbers (TOML floats or integers) from the array at `field`.
+fn pair(field: &str, what: &str, v: &[toml::Value]) -> Result<[f64; 2], ScenarioError> {
+    let invalid = |message: String| ScenarioError::Invalid {
+        field: field.to_owned(),
+        message,
+    };
+    if v.len() != 2 {
+        return Err(invalid(format!(
+            "must be an array of exactly 2 numbers {what}, not {} item{}",
+            v.len(),
+            if v.len() == 1 { "" } else { "s" }
+        )));
+    }
+    let mut out = [0.0; 2];
+    for (i, (x, o)) in v.iter().zip(&mut out).enumerate() {
+        *o = match x {
+            toml::Value::Float(f) => *f,
+            toml::Value::Integer(n) => *n as f64,
+            other => {
+                return Err(invalid(format!(
+                    "item {i} must be a number, not a {}",
+                    other.type_str()
+                )))
+            }
+        };
+    }
+    Ok(out)
 }
 
 #[derive(Debug, Deserialize)]
@@ -497,7 +528,13 @@ impl File {
         }
         let model = CompassModel::new(p).map_err(|e| invalid("model", e))?;
         let controller = self.controller.build()?;
-        let x0 = CompassState::new(self.initial.theta, self.initial.dtheta);
+        let theta = pair("initial.theta", "[theta1, theta2] (rad)", &self.initial.theta)?;
+        let dtheta = pair(
+            "initial.dtheta",
+            "[dtheta1, dtheta2] (rad/s)",
+            &self.initial.dtheta,
+        )?;
+        let x0 = CompassState::new(theta, dtheta);
         if let Err(e) = x0.check_finite() {
             return Err(ScenarioError::Invalid {
                 field: format!("initial.{}", e.field),

@@ -90,13 +90,13 @@ pub fn fixed_point(a: &FixedPointArgs, w: &mut impl Write, mut sc: KneedScenario
     if !(p.fd_step.is_finite() && p.fd_step > 0.0 && p.fd_step < 0.1) {
         return Err(option_error(
             "--fd-step",
-            format!("{} must lie in (0, 0.1)", p.fd_step),
+            format!("{} must lie in (0, 0.1)", fmt_float(p.fd_step)),
         ));
     }
     if !(p.tol.is_finite() && p.tol > 0.0) {
         return Err(option_error(
             "--tol",
-            format!("{} must be a positive number", p.tol),
+            format!("{} must be a positive number", fmt_float(p.tol)),
         ));
     }
     cfg.fd_step = p.fd_step;

@@ -12,7 +12,8 @@ use super::run::{controller_text, print_identity};
 use super::{interrupt, load_scenario, out, CliError, FixedPointArgs, PoincareArgs, SweepArgs};
 use ecc_core::error::ParamError;
 use ecc_sim::poincare::{
-    self, state_from_section, FixedPoint, MapError, PoincareConfig, SectionPoint, Warmup, RETURN_TIME_LIMIT,
+    self, state_from_section, FixedPoint, GaitCriteria, MapError, PoincareConfig, SectionPoint, Warmup,
+    RETURN_TIME_LIMIT,
 };
 use ecc_sim::scenario::{Scenario, ScenarioError};
 use ecc_sim::SimConfig;
@@ -46,23 +47,43 @@ fn poincare_config(sc: &Scenario, a: &PoincareArgs) -> Result<PoincareConfig, Cl
     if !(a.fd_step.is_finite() && a.fd_step > 0.0 && a.fd_step < 0.1) {
         return Err(option_error(
             "--fd-step",
-            format!("{} must lie in (0, 0.1)", a.fd_step),
+            format!("{} must lie in (0, 0.1)", fmt_float(a.fd_step)),
         ));
     }
     if !(a.tol.is_finite() && a.tol > 0.0) {
         return Err(option_error(
             "--tol",
-            format!("{} must be a positive number", a.tol),
+            format!("{} must be a positive number", fmt_float(a.tol)),
         ));
     }
     if a.max_iter == 0 {
         return Err(option_error("--max-iter", "must be at least 1"));
     }
+    gait_criteria(a)?;
     Ok(PoincareConfig {
         sim,
         fd_step: a.fd_step,
         tol: a.tol,
         max_iter: a.max_iter,
+    })
+}
+
+/// The walking-gait criteria of the options.
+fn gait_criteria(a: &PoincareArgs) -> Result<GaitCriteria, CliError> {
+    for (opt, v) in [
+        ("--min-step-length", a.min_step_length),
+        ("--min-speed", a.min_speed),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(option_error(
+                opt,
+                format!("{} must be a finite number >= 0", fmt_float(v)),
+            ));
+        }
+    }
+    Ok(GaitCriteria {
+        min_step_length: a.min_step_length,
+        min_speed: a.min_speed,
     })
 }
 
@@ -122,6 +143,7 @@ pub fn fixed_point(a: &FixedPointArgs, w: &mut impl Write) -> Result<(), CliErro
     }
     let sc = load_scenario(&a.scenario)?;
     let cfg = poincare_config(&sc, &a.poincare)?;
+    check_warmup(a.poincare.warmup)?;
     out!(
         w,
         "scenario:   {}{}",
@@ -166,11 +188,11 @@ pub fn fixed_point(a: &FixedPointArgs, w: &mut impl Write) -> Result<(), CliErro
         scenario: sc.name.clone(),
         err,
     })?;
-    print_fixed_point(w, &sc, &fp);
+    print_fixed_point(w, &sc, &fp, &gait_criteria(&a.poincare)?);
     Ok(())
 }
 
-fn print_fixed_point(w: &mut impl Write, sc: &Scenario, fp: &FixedPoint) {
+fn print_fixed_point(w: &mut impl Write, sc: &Scenario, fp: &FixedPoint, gait: &GaitCriteria) {
     let x = state_from_section(&sc.model, &fp.x);
     out!(w, "");
     out!(
@@ -228,18 +250,22 @@ fn print_fixed_point(w: &mut impl Write, sc: &Scenario, fp: &FixedPoint) {
     out!(w, "spectral radius:      {:.6}", fp.spectral_radius());
     out!(w, "max singular value:   {:.6}", fp.max_singular_value());
     out!(w, "finite-difference step: {:e}", fp.fd_step);
-    if fp.is_stable() {
-        out!(
-            w,
-            "verdict: stable (all multipliers inside the unit circle, spectral radius {:.4} < 1)",
+    let stability = if fp.is_stable() {
+        format!(
+            "stable (all multipliers inside the unit circle, spectral radius {:.4} < 1)",
             fp.spectral_radius()
-        );
+        )
     } else {
-        out!(
+        format!("unstable (spectral radius {:.4} >= 1)", fp.spectral_radius())
+    };
+    match fp.walking(gait) {
+        Ok(()) => out!(w, "verdict: {stability}, a walking gait"),
+        Err(why) => out!(
             w,
-            "verdict: unstable (spectral radius {:.4} >= 1)",
-            fp.spectral_radius()
-        );
+            "verdict: {stability}, but NOT a walking gait: {why} (--min-step-length {} m, --min-speed {} m/s): a degenerate fixed point",
+            gait.min_step_length,
+            gait.min_speed
+        ),
     }
 }
 
@@ -262,12 +288,16 @@ pub fn sweep(a: &SweepArgs, w: &mut impl Write) -> Result<(), CliError> {
     }
     let base = load_scenario(&a.scenario)?;
     check_warmup(a.poincare.warmup)?;
+    let gait = gait_criteria(&a.poincare)?;
     if a.steps == 0 {
         return Err(option_error("--steps", "must be at least 1"));
     }
     for (opt, v) in [("--from", a.from), ("--to", a.to)] {
         if !v.is_finite() {
-            return Err(option_error(opt, format!("{v} is not a finite number")));
+            return Err(option_error(
+                opt,
+                format!("{} is not a finite number", fmt_float(v)),
+            ));
         }
     }
     let values: Vec<f64> = (0..a.steps)
@@ -290,7 +320,12 @@ pub fn sweep(a: &SweepArgs, w: &mut impl Write) -> Result<(), CliError> {
                 };
                 option_error(
                     "--param",
-                    format!("cannot set {} = {v}: {}", a.param, super::one_line(&why)),
+                    format!(
+                        "cannot set {} = {}: {}",
+                        a.param,
+                        fmt_float(v),
+                        super::one_line(&why)
+                    ),
                 )
             })
         })
@@ -306,8 +341,8 @@ pub fn sweep(a: &SweepArgs, w: &mut impl Write) -> Result<(), CliError> {
         w,
         "sweep:      {} from {} to {} ({} values); Newton from the previous fixed point",
         a.param,
-        a.from,
-        a.to,
+        fmt_float(a.from),
+        fmt_float(a.to),
         a.steps
     );
     out!(w, "");
@@ -374,7 +409,7 @@ pub fn sweep(a: &SweepArgs, w: &mut impl Write) -> Result<(), CliError> {
             prev = Some(fp.x);
         }
         let row = Row { value, result };
-        pb.suspend(|| print_row(w, &row));
+        pb.suspend(|| print_row(w, &row, &gait));
         pb.inc(1);
         rows.push(row);
     }
@@ -387,12 +422,12 @@ pub fn sweep(a: &SweepArgs, w: &mut impl Write) -> Result<(), CliError> {
         write_output(o, |f| {
             writeln!(
                 f,
-                "{},max_singular_value,spectral_radius,period,length,speed,E_post,x1,x2,x3,stable",
+                "{},max_singular_value,spectral_radius,period,length,speed,E_post,x1,x2,x3,stable,walking",
                 a.param
             )?;
             for r in &rows {
                 csv_num(f, r.value)?;
-                let (vals, stable) = match &r.result {
+                let (vals, stable, walking) = match &r.result {
                     Ok((fp, e)) => (
                         [
                             fp.max_singular_value(),
@@ -406,14 +441,15 @@ pub fn sweep(a: &SweepArgs, w: &mut impl Write) -> Result<(), CliError> {
                             fp.x[2],
                         ],
                         u8::from(fp.is_stable()),
+                        u8::from(fp.walking(&gait).is_ok()),
                     ),
-                    Err(_) => ([f64::NAN; 9], 0),
+                    Err(_) => ([f64::NAN; 9], 0, 0),
                 };
                 for v in vals {
                     f.write_all(b",")?;
                     csv_num(f, v)?;
                 }
-                writeln!(f, ",{stable}")?;
+                writeln!(f, ",{stable},{walking}")?;
             }
             Ok(())
         })?;
@@ -422,25 +458,40 @@ pub fn sweep(a: &SweepArgs, w: &mut impl Write) -> Result<(), CliError> {
     Ok(())
 }
 
-fn print_row(w: &mut impl Write, r: &Row) {
+fn print_row(w: &mut impl Write, r: &Row, gait: &GaitCriteria) {
     match &r.result {
         Ok((fp, e)) => out!(
             w,
             "{:>10} {:>10} {:>10} {:>9} {:>9} {:>9} {:>9}  {}",
-            format!("{:.4}", r.value),
+            value_cell(r.value),
             cell(fp.max_singular_value(), 6),
             cell(fp.spectral_radius(), 6),
             cell(fp.period, 5),
             cell(fp.length, 5),
             cell(fp.speed, 5),
             cell(*e, 4),
-            if fp.is_stable() { "stable" } else { "unstable" }
+            match (fp.is_stable(), fp.walking(gait).is_ok()) {
+                (true, true) => "stable",
+                (false, true) => "unstable",
+                (true, false) => "stable, not walking",
+                (false, false) => "unstable, not walking",
+            }
         ),
         Err(e) => out!(
             w,
             "{:>10}  no fixed point: {}",
-            format!("{:.4}", r.value),
+            value_cell(r.value),
             super::one_line(&e.to_string())
         ),
+    }
+}
+
+/// A sweep value in the table: 4 decimals, or exponent form when that would not fit.
+fn value_cell(v: f64) -> String {
+    let a = v.abs();
+    if v != 0.0 && !(1e-3..1e6).contains(&a) {
+        format!("{v:.3e}")
+    } else {
+        format!("{v:.4}")
     }
 }

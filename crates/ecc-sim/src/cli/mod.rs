@@ -106,14 +106,26 @@ pub struct PoincareArgs {
     #[arg(long, value_name = "N", default_value_t = 10)]
     pub warmup: u32,
     /// Finite-difference step of the Jacobian (rad, rad/s).
-    #[arg(long, value_name = "D", default_value_t = 1e-6)]
+    #[arg(long, value_name = "D", default_value_t = 1e-6, allow_negative_numbers = true)]
     pub fd_step: f64,
     /// Newton tolerance on |F(x) - x|.
-    #[arg(long, value_name = "TOL", default_value_t = 1e-11)]
+    #[arg(
+        long,
+        value_name = "TOL",
+        default_value_t = 1e-11,
+        allow_negative_numbers = true
+    )]
     pub tol: f64,
     /// Newton iterations at most.
     #[arg(long, value_name = "N", default_value_t = 30)]
     pub max_iter: u32,
+    /// Shortest step (m) for a fixed point to count as a walking gait in the verdict (shorter:
+    /// a degenerate fixed point, e.g. a walker creeping to rest).
+    #[arg(long, value_name = "M", default_value_t = ecc_sim::poincare::GaitCriteria::MIN_STEP_LENGTH, allow_negative_numbers = true)]
+    pub min_step_length: f64,
+    /// Slowest mean speed (m/s) for a fixed point to count as a walking gait in the verdict.
+    #[arg(long, value_name = "V", default_value_t = ecc_sim::poincare::GaitCriteria::MIN_SPEED, allow_negative_numbers = true)]
+    pub min_speed: f64,
     /// No progress indicator (it is also hidden when stderr is not a terminal).
     #[arg(long, short)]
     pub quiet: bool,

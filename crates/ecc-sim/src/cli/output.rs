@@ -165,10 +165,5 @@ pub fn csv_num(w: &mut impl Write, v: f64) -> io::Result<()> {
 /// A number for messages: as typed for ordinary magnitudes (`3000`, `0.001`), in exponent form
 /// for huge or tiny ones (`1e308`, not a 309-digit number; `1e-300`).
 pub fn fmt_float(v: f64) -> String {
-    let a = v.abs();
-    if v.is_finite() && v != 0.0 && !(1e-4..1e15).contains(&a) {
-        format!("{v:e}")
-    } else {
-        format!("{v}")
-    }
+    ecc_core::error::Num(v).to_string()
 }

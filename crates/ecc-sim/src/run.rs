@@ -234,7 +234,8 @@ impl<F: FnMut(&Progress) -> Flow> RunObserver for Reporting<'_, F> {
 }
 
 /// An observer with an interrupt poll: `inner`'s calls, and on each progress report (every
-/// [`PROGRESS_EVERY`] grid steps) `interrupted` is asked whether to stop.
+/// [`PROGRESS_EVERY`] grid steps) and each sample (a writer's sample costs microseconds, so
+/// 4096 of them would be too long to wait) `interrupted` is asked whether to stop.
 pub struct Polled<'a, O: RunObserver + ?Sized> {
     /// The observer.
     pub inner: &'a mut O,
@@ -245,7 +246,11 @@ pub struct Polled<'a, O: RunObserver + ?Sized> {
 impl<O: RunObserver + ?Sized> RunObserver for Polled<'_, O> {
     #[inline]
     fn sample(&mut self, s: &Sample) -> Flow {
-        self.inner.sample(s)
+        if self.inner.sample(s) == Flow::Stop || (self.interrupted)() {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        }
     }
     #[inline]
     fn event(&mut self, e: &StepEvent) -> Flow {

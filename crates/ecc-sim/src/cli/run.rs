@@ -116,6 +116,11 @@ impl<W: Write> Streams<'_, W> {
 
 impl<W: Write> RunObserver for Streams<'_, W> {
     fn sample(&mut self, s: &Sample) -> Flow {
+        // Writing a sample costs microseconds: 4096 of them between two progress reports would
+        // be too long to answer Ctrl-C in; the flag is one relaxed load.
+        if interrupt::interrupted() {
+            return Flow::Stop;
+        }
         if let Some(log) = &mut self.log {
             if let Err(e) = log.stream_sample(&SampleRecord::from(s)) {
                 return self.fail(CliError::Log(e));

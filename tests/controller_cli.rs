@@ -127,3 +127,84 @@ fn a_short_run_prints_a_json_summary() {
     assert!(v["steps"].as_u64().unwrap() >= 2, "{v}");
     assert!(v["compute"]["p50_us"].as_f64().unwrap() > 0.0);
 }
+
+/// Issue 13, item 1: real-time is asked for by default and a refusal is not an error. The
+/// program runs here without CAP_SYS_NICE and CAP_IPC_LOCK (util-linux `setpriv` drops them
+/// from the bounding set) and with RLIMIT_RTPRIO and RLIMIT_MEMLOCK at 0 (`prlimit`): the kernel
+/// refuses SCHED_FIFO and mlockall for real. The walk still runs; the refusal is one warning at
+/// the start that says how to grant it, and the summary says so too. Without the two tools the
+/// test is skipped, saying why.
+#[test]
+fn refused_real_time_is_one_warning_and_the_walk_goes_on() {
+    let have = |tool: &str| {
+        Command::new(tool)
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    if !(have("setpriv") && have("prlimit")) {
+        eprintln!("SKIPPED refused_real_time_is_one_warning_and_the_walk_goes_on: needs util-linux setpriv and prlimit");
+        return;
+    }
+    let out = Command::new("prlimit")
+        .args(["--rtprio=0:0", "--memlock=0:0", "--"])
+        .args([
+            "setpriv",
+            "--inh-caps=-all",
+            "--bounding-set=-sys_nice,-ipc_lock",
+            "--",
+        ])
+        .arg(env!("CARGO_BIN_EXE_ecc-controller"))
+        .args(["--duration", "2", "--no-log"])
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert_eq!(out.status.code(), Some(0), "{stdout}\n{stderr}");
+    assert!(stdout.contains("stopped       duration reached"), "{stdout}");
+    // One warning per refused request, before the walk; each once.
+    assert_eq!(
+        stderr.matches("SCHED_FIFO priority 80 not granted").count(),
+        1,
+        "{stderr}"
+    );
+    assert_eq!(stderr.matches("mlockall refused").count(), 1, "{stderr}");
+    assert!(stderr.contains("setcap cap_sys_nice"), "{stderr}");
+    assert!(stderr.contains("/etc/security/limits.d"), "{stderr}");
+    // The virtual robot's threads were refused too, and said so.
+    assert!(
+        stderr.contains("virtual robot: SCHED_FIFO priority 90"),
+        "{stderr}"
+    );
+    assert!(
+        stdout.contains("realtime      SCHED_FIFO refused, mlockall refused"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("rtprio 99"), "{stdout}");
+
+    // --no-rt asks for nothing, so nothing is refused.
+    let out = Command::new("prlimit")
+        .args(["--rtprio=0:0", "--memlock=0:0", "--"])
+        .args([
+            "setpriv",
+            "--inh-caps=-all",
+            "--bounding-set=-sys_nice,-ipc_lock",
+            "--",
+        ])
+        .arg(env!("CARGO_BIN_EXE_ecc-controller"))
+        .args(["--duration", "1", "--no-log", "--no-rt"])
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert_eq!(out.status.code(), Some(0), "{stdout}\n{stderr}");
+    assert!(
+        !stderr.contains("not granted") && !stderr.contains("refused"),
+        "{stderr}"
+    );
+    assert!(stdout.contains("realtime      off (--no-rt)"), "{stdout}");
+}

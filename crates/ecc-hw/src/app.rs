@@ -535,7 +535,8 @@ impl AppConfig {
     /// except that the mismatch defaults to 10 % here (the controller's job is to cope with it),
     /// and `--mismatch` wins over both. Its threads' priority is kept above the loop's (it
     /// stands in for hardware, which is never late): a loop priority at or above the robot's
-    /// raises the robot's to one more (at most 99).
+    /// raises the robot's to one more (at most 99); with real-time off (`--no-rt`) the robot
+    /// asks for nothing either.
     ///
     /// # Errors
     /// The robot's validation error, naming the key.
@@ -549,10 +550,11 @@ impl AppConfig {
         let text = toml::to_string(&t).map_err(|e| err(format!("virtual_robot: {e}")))?;
         let mut vr =
             VirtualRobotConfig::from_toml_str(&text).map_err(|e| err(format!("virtual_robot: {e}")))?;
-        if let Some(p) = self.realtime.options().fifo_priority {
-            if vr.fifo_priority != 0 && vr.fifo_priority <= p {
-                vr.fifo_priority = (p + 1).min(99);
-            }
+        match self.realtime.options().fifo_priority {
+            Some(p) if vr.fifo_priority != 0 && vr.fifo_priority <= p => vr.fifo_priority = (p + 1).min(99),
+            Some(_) => {}
+            // `--no-rt` asks for nothing in this process, the robot's threads included.
+            None => vr.fifo_priority = 0,
         }
         Ok(vr)
     }

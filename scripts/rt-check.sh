@@ -1,0 +1,142 @@
+#!/usr/bin/env bash
+# The main job's wake-up latency beside the machine's limit, measured the same way.
+#
+# Runs cyclictest (rt-tests) and then ecc-controller at the same SCHED_FIFO priority, one after
+# the other, under the same load (stress-ng --cpu N, at normal priority), and prints both latency
+# tables (actual wake-up - deadline, 1 ms period) and their ratio. With --runs K the walk is
+# repeated and the number that reached their duration is printed: a walk that stops early is a
+# failure of the job, whatever its latency.
+#
+#   scripts/rt-check.sh                       # both buses, 60 s each, stress-ng --cpu <cores>
+#   scripts/rt-check.sh --load 0 --duration 20
+#   scripts/rt-check.sh --bus dynamixel --runs 10
+#
+# Needs root or CAP_SYS_NICE (+ CAP_IPC_LOCK) for SCHED_FIFO; without it both tools run on
+# SCHED_OTHER and the comparison says so.
+set -euo pipefail
+
+bus=both
+duration=60
+load=$(nproc)
+prio=80
+runs=1
+bin=${ECC_CONTROLLER:-}
+
+usage() {
+    sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'
+    echo "options: --bus slcan|dynamixel|both  --duration S  --load N (0: idle)  --priority P  --runs K"
+    echo "         ECC_CONTROLLER=path uses that binary instead of building target/release/ecc-controller"
+}
+
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --bus) bus=$2; shift 2 ;;
+        --duration) duration=$2; shift 2 ;;
+        --load) load=$2; shift 2 ;;
+        --priority) prio=$2; shift 2 ;;
+        --runs) runs=$2; shift 2 ;;
+        -h|--help) usage; exit 0 ;;
+        *) echo "rt-check: unknown argument $1" >&2; usage >&2; exit 2 ;;
+    esac
+done
+case "$bus" in slcan|dynamixel) buses=$bus ;; both) buses="slcan dynamixel" ;;
+    *) echo "rt-check: --bus must be slcan, dynamixel or both" >&2; exit 2 ;; esac
+
+missing=()
+command -v cyclictest >/dev/null || missing+=("cyclictest (Debian/Ubuntu package rt-tests)")
+if [ "$load" != 0 ]; then command -v stress-ng >/dev/null || missing+=("stress-ng (package stress-ng)"); fi
+command -v python3 >/dev/null || missing+=("python3")
+if [ ${#missing[@]} -gt 0 ]; then
+    printf 'rt-check: missing: %s\n' "${missing[@]}" >&2
+    echo "rt-check: install with: sudo apt-get install rt-tests stress-ng" >&2
+    exit 2
+fi
+
+root=$(cd "$(dirname "$0")/.." && pwd)
+if [ -z "$bin" ]; then
+    (cd "$root" && cargo build --release --locked --bin ecc-controller >&2)
+    bin=$root/target/release/ecc-controller
+fi
+work=$(mktemp -d)
+stress_pid=
+cleanup() {
+    if [ -n "$stress_pid" ]; then kill "$stress_pid" 2>/dev/null || true; wait "$stress_pid" 2>/dev/null || true; fi
+    rm -rf "$work"
+}
+trap cleanup EXIT INT TERM
+
+if [ "$load" != 0 ]; then
+    stress-ng --cpu "$load" --quiet >/dev/null 2>&1 &
+    stress_pid=$!
+    sleep 2
+fi
+loadtext=$([ "$load" = 0 ] && echo "idle (nothing started)" || echo "stress-ng --cpu $load")
+echo "rt-check: $(nproc) CPUs, $(uname -r), load: $loadtext, SCHED_FIFO $prio, ${duration} s per run"
+
+# cyclictest: one thread, 1 ms interval, memory locked, histogram in 1 us bins up to 100 ms.
+cyclictest -q -m -t 1 -p "$prio" -i 1000 -D "${duration}s" -h 100000 --histfile="$work/cyclic.hist" \
+    >"$work/cyclic.out" 2>&1 || { echo "rt-check: cyclictest failed:" >&2; cat "$work/cyclic.out" >&2; exit 1; }
+
+reached=0
+for b in $buses; do
+    for k in $(seq 1 "$runs"); do
+        cfg="$work/$b.toml"
+        printf '[virtual_robot]\nbus = "%s"\n' "$b" >"$cfg"
+        set +e
+        "$bin" --config "$cfg" --duration "$duration" --rt-priority "$prio" --no-log --json \
+            >"$work/$b.$k.json" 2>"$work/$b.$k.err"
+        code=$?
+        set -e
+        python3 - "$work/cyclic.hist" "$work/$b.$k.json" "$b" "$k" "$code" "$work/$b.$k.err" <<'EOF'
+import json, sys
+hist, report, bus, k, code, err = sys.argv[1:]
+
+def cyclic(path):
+    counts, overflow, top = {}, 0, 0.0
+    for line in open(path):
+        if line.startswith("# Histogram Overflows"):
+            overflow = int(line.split(":")[1].split()[0])
+        elif line.startswith("# Max Latencies"):
+            top = float(line.split(":")[1].split()[0])
+        elif line[:1].isdigit():
+            us, n = line.split()[:2]
+            counts[int(us)] = int(n)
+    n = sum(counts.values()) + overflow
+    def q(p):
+        need, acc = p * n, 0
+        for us in sorted(counts):
+            acc += counts[us]
+            if acc >= need:
+                return float(us)
+        return top
+    return {"n": n, "p50_us": q(0.5), "p99_us": q(0.99), "p999_us": q(0.999), "max_us": top}
+
+c = cyclic(hist)
+try:
+    r = json.load(open(report))
+except Exception:
+    print(f"{bus} run {k}: no report (exit {code}): {open(err).read().strip()}")
+    sys.exit(0)
+w = r["wake"]
+print(f"\n{bus} run {k}: {r['stop']} after {r['elapsed']:.1f} s, {r['steps']} steps; "
+      f"SCHED_FIFO {r['sched_fifo']}, mlocked {r['mlocked']}")
+for warn in r.get("rt_warnings", []):
+    print(f"  warning: {warn}")
+print(f"  {'wake-up latency, us':<22}{'p50':>9}{'p99':>9}{'p99.9':>9}{'max':>10}{'n':>9}")
+print(f"  {'cyclictest':<22}{c['p50_us']:>9.0f}{c['p99_us']:>9.0f}{c['p999_us']:>9.0f}{c['max_us']:>10.0f}{c['n']:>9}")
+print(f"  {'ecc-controller':<22}{w['p50_us']:>9.0f}{w['p99_us']:>9.0f}{w['p999_us']:>9.0f}{w['max_us']:>10.0f}{w['count']:>9}")
+ratio = lambda a, b: a / b if b > 0 else float("inf")
+print(f"  {'ratio':<22}{ratio(w['p50_us'], c['p50_us']):>9.2f}{ratio(w['p99_us'], c['p99_us']):>9.2f}"
+      f"{ratio(w['p999_us'], c['p999_us']):>9.2f}{ratio(w['max_us'], c['max_us']):>10.2f}")
+print(f"  period p99 {r['period']['p99_us']:.0f} us, max {r['period']['max_us']:.0f} us; "
+      f"{r['overruns']} overruns; {r['stale_ticks']} ticks with a stale joint")
+EOF
+        if python3 -c 'import json,sys; sys.exit(0 if json.load(open(sys.argv[1]))["normal_stop"] else 1)' "$work/$b.$k.json" 2>/dev/null; then
+            reached=$((reached + 1))
+        fi
+    done
+done
+total=$(( runs * $(echo "$buses" | wc -w) ))
+echo
+echo "rt-check: $reached of $total walks reached their duration ($loadtext)"
+[ "$reached" = "$total" ]

@@ -12,6 +12,8 @@
 //! # mismatch_seed = 7    # set: random per-parameter mismatch instead of the fixed pattern
 //! bus = "slcan"          # "slcan": MIT motors behind an SLCAN adapter; "dynamixel": X-series
 //!                       # servos, set up in [dynamixel] (see super::dxl_device)
+//! output_queue = 1024    # answers waiting for their due time, at most; when full the oldest
+//!                       # is dropped and counted (see super::outbox)
 //!
 //! [feet]
 //! mass = 0.0             # m_f at each ankle, kg (Table 1's masses already include the feet)
@@ -104,7 +106,13 @@ pub struct VirtualRobotConfig {
     pub bus: VirtualBus,
     /// The servos of `bus = "dynamixel"` ([`super::dxl_device`]).
     pub dynamixel: DynamixelServosConfig,
+    /// At most this many answers (SLCAN lines, status packets) wait for their due time; a host
+    /// sending faster than the robot answers loses the oldest, counted ([`super::outbox`]).
+    pub output_queue: usize,
 }
+
+/// The largest `output_queue`: a few MB of answers, far above any honest backlog.
+pub const MAX_OUTPUT_QUEUE: usize = 65_536;
 
 impl Default for VirtualRobotConfig {
     fn default() -> Self {
@@ -121,6 +129,7 @@ impl Default for VirtualRobotConfig {
             faults: FaultsConfig::default(),
             bus: VirtualBus::default(),
             dynamixel: DynamixelServosConfig::default(),
+            output_queue: 1024,
         }
     }
 }
@@ -435,6 +444,12 @@ impl VirtualRobotConfig {
         self.faults.validate()?;
         self.dynamixel.validate()?;
         check("mismatch", self.mismatch, 0.0, 0.5, "")?;
+        if !(1..=MAX_OUTPUT_QUEUE).contains(&self.output_queue) {
+            return Err(ConfigError::invalid(
+                "output_queue",
+                format!("{} answers must lie in [1, {MAX_OUTPUT_QUEUE}]", self.output_queue),
+            ));
+        }
 
         let f = &self.feet;
         check("feet.mass", f.mass, 0.0, 10.0, "kg")?;
@@ -638,6 +653,8 @@ mod tests {
             ("[motors]\nreply_latency_us = 2000000", "motors.reply_latency_us"),
             ("[falls]\nfriction = -1.0", "falls.friction"),
             ("slope = 0.5", "slope"),
+            ("output_queue = 0", "output_queue"),
+            ("output_queue = 1000000", "output_queue"),
         ];
         for (text, field) in cases {
             let e = VirtualRobotConfig::from_toml_str(text).unwrap_err();

@@ -24,6 +24,7 @@
 //! | [`device`] | the SLCAN adapter and its bus of three motors: host bytes in, timed lines out |
 //! | [`dxl_device`] | with `bus = "dynamixel"`: three X-series servos on a DYNAMIXEL Protocol 2.0 bus instead |
 //! | [`clock`] | the plant on the wall clock |
+//! | [`outbox`] | the bounded queue of answers waiting for their due time |
 //! | [`config`] | [`VirtualRobotConfig`], from TOML, validated; model mismatch |
 //! | [`faults`] | seeded fault injection (`[faults]`): dropped, corrupt, late replies, motor errors, stuck or jumping encoders, silent motors, a bus disconnect |
 //! | [`truth`] | [`Truth`], the ground-truth snapshot |
@@ -49,6 +50,7 @@ pub mod device;
 pub mod dxl_device;
 pub mod faults;
 pub mod motor;
+pub mod outbox;
 pub mod plant;
 mod runtime;
 pub mod truth;
@@ -58,4 +60,5 @@ pub use device::{Device, DeviceCounters};
 pub use faults::{Action, FaultInjector, FaultStats, FaultsConfig, Wire};
 pub use plant::{HeldTorques, JointLaw, Plant, PlantStats};
 pub use runtime::{VirtualRobot, VirtualRobotError, VirtualRobotHandle};
+pub use outbox::OutboxStats;
 pub use truth::{IoCounters, Truth};

@@ -6,7 +6,10 @@
 //! - **writer** writes each queued line when it is due (the reply latency), in due order, without
 //!   ever blocking: when the host does not read and the pty buffer fills, everything unread is
 //!   flushed and counted, so a stalled or absent client can neither hang the robot nor make it
-//!   hoard memory, and a client that reopens the port starts from a short backlog;
+//!   hoard memory, and a client that reopens the port starts from a short backlog. The lines
+//!   wait in one bounded [`Outbox`] (`output_queue` answers; when full the oldest is dropped and
+//!   counted), so a host that sends faster than the robot answers costs dropped answers, never
+//!   memory, and a stop never waits for a backlog;
 //! - **plant** integrates the plant up to the wall clock every millisecond (absolute deadlines)
 //!   and applies the motors' command timeouts, so the plant runs smoothly between commands.
 //!
@@ -16,15 +19,13 @@
 //! The pty keeps a slave handle open ([`Pty`]), so a client closing the port is not a hang-up:
 //! the robot goes on walking (or standing held) and the next client finds it as it is.
 
-use std::collections::BinaryHeap;
 use std::fs::{File, OpenOptions};
 use std::io::{self, Read, Write};
 use std::os::fd::{AsFd, AsRawFd, RawFd};
 use std::os::unix::fs::OpenOptionsExt;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
-use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::thread::{self, JoinHandle};
 use std::time::{Duration, Instant};
 
@@ -38,6 +39,7 @@ use super::clock::RealTimePlant;
 use super::config::{ConfigError, VirtualBus, VirtualRobotConfig};
 use super::device::{Device, Output};
 use super::dxl_device::{DxlDevice, DxlOutput};
+use super::outbox::{Due, Outbox};
 use super::plant::Plant;
 use super::truth::{IoCounters, Truth};
 
@@ -115,6 +117,7 @@ impl AtomicIo {
             dropped_bytes: get(&self.dropped_bytes),
             overflows: get(&self.overflows),
             errors: get(&self.errors),
+            ..IoCounters::default()
         }
     }
 
@@ -125,6 +128,10 @@ impl AtomicIo {
 
 struct Shared {
     core: Mutex<Core>,
+    /// The answers waiting to be written (taken after `core` when both are held).
+    outbox: Mutex<Outbox<Line>>,
+    /// Wakes the writer when an answer is queued, or at the stop.
+    queued: Condvar,
     stop: AtomicBool,
     start: Instant,
     io: AtomicIo,
@@ -147,6 +154,20 @@ impl Shared {
         // No code under the lock panics; if some did, the data is still consistent enough to
         // report and stop.
         self.core.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    fn outbox(&self) -> MutexGuard<'_, Outbox<Line>> {
+        self.outbox.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// The pty counters with the outbox's.
+    fn io(&self) -> IoCounters {
+        let mut io = self.io.snapshot();
+        let q = self.outbox().stats();
+        io.queue_capacity = q.capacity;
+        io.queue_peak = q.peak;
+        io.queue_dropped = q.dropped;
+        io
     }
 
     fn stopping(&self) -> bool {
@@ -219,12 +240,13 @@ impl VirtualRobot {
                 device: Device::new(&cfg),
                 dxl: (cfg.bus == VirtualBus::Dynamixel).then(|| DxlDevice::new(&cfg)),
             }),
+            outbox: Mutex::new(Outbox::new(cfg.output_queue)),
+            queued: Condvar::new(),
             stop: AtomicBool::new(false),
             start: Instant::now(),
             io: AtomicIo::default(),
             masters: [pty.master().as_raw_fd(), reader.as_raw_fd(), writer.as_raw_fd()],
         });
-        let (tx, rx) = mpsc::channel();
         let mut handle = VirtualRobotHandle {
             shared: Arc::clone(&shared),
             threads: Vec::with_capacity(3),
@@ -234,9 +256,9 @@ impl VirtualRobot {
         };
         // On an error the handle's Drop stops and joins the threads already started.
         let s = Arc::clone(&shared);
-        handle.spawn_thread("vr-device", move || device_loop(&s, &reader, &tx))?;
+        handle.spawn_thread("vr-device", move || device_loop(&s, &reader))?;
         let s = Arc::clone(&shared);
-        handle.spawn_thread("vr-writer", move || writer_loop(&s, &writer, &flusher, &rx))?;
+        handle.spawn_thread("vr-writer", move || writer_loop(&s, &writer, &flusher))?;
         let s = shared;
         handle.spawn_thread("vr-plant", move || plant_loop(&s))?;
         Ok(handle)
@@ -291,7 +313,7 @@ impl VirtualRobotHandle {
         let mut core = self.shared.lock();
         let now = self.shared.now();
         core.rt.catch_up(now);
-        let mut truth = Truth::capture(now, &core.rt, &core.device, self.shared.io.snapshot());
+        let mut truth = Truth::capture(now, &core.rt, &core.device, self.shared.io());
         if let Some(dxl) = &core.dxl {
             dxl.amend(&mut truth);
         }
@@ -311,6 +333,7 @@ impl VirtualRobotHandle {
 
     fn shutdown(&mut self) {
         self.shared.stop.store(true, Ordering::Release);
+        self.shared.queued.notify_all();
         for t in self.threads.drain(..) {
             // A thread that panicked has nothing left to clean up.
             let _ = t.join();
@@ -325,7 +348,7 @@ impl Drop for VirtualRobotHandle {
     }
 }
 
-fn device_loop(shared: &Shared, master: &File, tx: &Sender<Line>) {
+fn device_loop(shared: &Shared, master: &File) {
     let mut buf = [0u8; 1024];
     while !shared.stopping() {
         let mut fds = [PollFd::new(master.as_fd(), PollFlags::POLLIN)];
@@ -346,15 +369,14 @@ fn device_loop(shared: &Shared, master: &File, tx: &Sender<Line>) {
                 let mut core = shared.lock();
                 let now = shared.now();
                 let Core { rt, device, dxl } = &mut *core;
-                // A send fails only once the writer has stopped, when nothing needs writing.
+                // The outbox is locked per answer, not per feed, so the writer is never held
+                // up behind the plant's catch-up.
                 match dxl {
-                    Some(dxl) => dxl.feed(&buf[..n], now, rt, &mut |o| {
-                        let _ = tx.send(Line::Dxl(o));
-                    }),
-                    None => device.feed(&buf[..n], now, rt, &mut |o| {
-                        let _ = tx.send(Line::Slcan(o));
-                    }),
+                    Some(dxl) => dxl.feed(&buf[..n], now, rt, &mut |o| shared.outbox().push(Line::Dxl(o))),
+                    None => device.feed(&buf[..n], now, rt, &mut |o| shared.outbox().push(Line::Slcan(o))),
                 }
+                drop(core);
+                shared.queued.notify_one();
             }
             Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted) => {}
             Err(_) => {
@@ -365,21 +387,22 @@ fn device_loop(shared: &Shared, master: &File, tx: &Sender<Line>) {
     }
 }
 
-/// What the device threads queue for the writer: an SLCAN line or a DYNAMIXEL status packet.
-#[derive(PartialEq, Eq)]
+/// What the device thread queues for the writer: an SLCAN line or a DYNAMIXEL status packet.
 enum Line {
     Slcan(Output),
     Dxl(DxlOutput),
 }
 
-impl Line {
+impl Due for Line {
     fn due_us(&self) -> u64 {
         match self {
             Self::Slcan(o) => o.due_us,
             Self::Dxl(o) => o.due_us,
         }
     }
+}
 
+impl Line {
     fn bytes(&self) -> &[u8] {
         match self {
             Self::Slcan(o) => o.bytes(),
@@ -388,58 +411,28 @@ impl Line {
     }
 }
 
-/// A queued line, ordered by due time, then by arrival.
-#[derive(PartialEq, Eq)]
-struct Pending {
-    seq: u64,
-    out: Line,
-}
-
-impl Ord for Pending {
-    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        // BinaryHeap is a max-heap: the earliest line must compare greatest.
-        (other.out.due_us(), other.seq).cmp(&(self.out.due_us(), self.seq))
-    }
-}
-
-impl PartialOrd for Pending {
-    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
-}
-
-fn writer_loop(shared: &Shared, master: &File, flusher: &File, rx: &Receiver<Line>) {
-    let mut queue = BinaryHeap::new();
-    let mut seq = 0u64;
-    let mut connected = true;
+/// Writes each answer when it is due; looks at the stop flag between any two writes, so a stop
+/// is answered within one write (or `POLL_MS`), however long the queue.
+fn writer_loop(shared: &Shared, master: &File, flusher: &File) {
+    let mut outbox = shared.outbox();
     while !shared.stopping() {
         let now = shared.now_us();
-        while queue.peek().is_some_and(|p: &Pending| p.out.due_us() <= now) {
-            if let Some(p) = queue.pop() {
-                write_line(shared, master, flusher, p.out.bytes());
-            }
-        }
-        let wait_us = queue
-            .peek()
-            .map_or(u64::MAX, |p| p.out.due_us().saturating_sub(now))
-            .min(u64::from(POLL_MS) * 1000);
-        let wait = Duration::from_micros(wait_us);
-        if !connected {
-            thread::sleep(wait);
+        if let Some(line) = outbox.pop_due(now) {
+            // The device thread may queue more while this one is written.
+            drop(outbox);
+            write_line(shared, master, flusher, line.bytes());
+            outbox = shared.outbox();
             continue;
         }
-        match rx.recv_timeout(wait) {
-            Ok(out) => {
-                queue.push(Pending { seq, out });
-                seq += 1;
-                while let Ok(out) = rx.try_recv() {
-                    queue.push(Pending { seq, out });
-                    seq += 1;
-                }
-            }
-            Err(RecvTimeoutError::Timeout) => {}
-            Err(RecvTimeoutError::Disconnected) => connected = false,
-        }
+        let wait_us = outbox
+            .next_due()
+            .map_or(u64::MAX, |due| due.saturating_sub(now))
+            .min(u64::from(POLL_MS) * 1000);
+        outbox = shared
+            .queued
+            .wait_timeout(outbox, Duration::from_micros(wait_us))
+            .unwrap_or_else(PoisonError::into_inner)
+            .0;
     }
 }
 

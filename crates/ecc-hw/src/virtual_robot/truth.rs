@@ -24,6 +24,13 @@ pub struct IoCounters {
     pub overflows: u64,
     /// Other OS errors on the pty.
     pub errors: u64,
+    /// The bound of the queue of answers waiting for their due time (`output_queue`).
+    pub queue_capacity: u64,
+    /// The most answers that ever waited at once (at most `queue_capacity`).
+    pub queue_peak: u64,
+    /// Answers dropped, oldest first, because the queue was full (a host sending faster than
+    /// the robot answers).
+    pub queue_dropped: u64,
 }
 
 /// A snapshot of the robot. Angles in rad, rates in rad/s, torques in N·m (joint coordinates of
@@ -216,12 +223,15 @@ impl fmt::Display for Truth {
         )?;
         write!(
             f,
-            "io: {} bytes in, {} out, {} dropped ({} overflows), {} errors; {} clock slips",
+            "io: {} bytes in, {} out, {} dropped ({} overflows), {} errors; queue peak {} of {}, {} answers dropped; {} clock slips",
             self.io.read_bytes,
             self.io.written_bytes,
             self.io.dropped_bytes,
             self.io.overflows,
             self.io.errors,
+            self.io.queue_peak,
+            self.io.queue_capacity,
+            self.io.queue_dropped,
             self.time_slips
         )
     }

@@ -5,9 +5,10 @@
 //! A host can send faster than the robot can answer — a flood of valid frames, or a client that
 //! stopped reading — and every answer it provokes must go somewhere. Here it goes into a heap
 //! of fixed capacity (`output_queue` in the configuration, allocated once): when it is full,
-//! the **oldest** answer (the earliest due, the one most overdue) is dropped to make room, and
-//! counted. Dropping the oldest rather than refusing the newest keeps what a controller wants —
-//! the freshest state — as a real adapter whose transmit FIFO overflows loses stale frames.
+//! the waiting answer due first (the most overdue) is dropped to make room for the new one, and
+//! counted. Dropping old answers rather than refusing the new one keeps what a host wants — the
+//! answer to what it just sent, the freshest state — as a real adapter whose transmit FIFO
+//! overflows loses stale frames.
 //! Memory is therefore fixed whatever the host does, and a stop never waits for a backlog.
 
 use std::cmp::{Ordering, Reverse};
@@ -91,7 +92,8 @@ impl<T: Due> Outbox<T> {
         }
     }
 
-    /// Queues `item`; when the queue is full, the oldest answer is dropped first (and counted).
+    /// Queues `item`; when the queue is full, the waiting answer due first (the most overdue)
+    /// is dropped to make room, and counted: the newest answer always gets in.
     /// Never allocates.
     pub fn push(&mut self, item: T) {
         if self.heap.len() >= self.capacity {
@@ -170,9 +172,10 @@ mod tests {
             q.push(A(100 - due, due as u32));
             assert!(q.len() <= 3);
         }
-        // The earliest due (the most overdue) went first: what is left is the three latest.
+        // Each push made room by dropping the waiting answer due first; the newest (due 91,
+        // the earliest of all) got in all the same.
         let left: Vec<_> = std::iter::from_fn(|| q.pop_due(u64::MAX)).map(|a| a.0).collect();
-        assert_eq!(left, [98, 99, 100]);
+        assert_eq!(left, [91, 99, 100]);
         let s = q.stats();
         assert_eq!((s.capacity, s.queued, s.dropped, s.peak), (3, 10, 7, 3));
         // Queued = written + dropped + waiting, whatever the pattern.

@@ -61,7 +61,7 @@
 
 use core::f64::consts::TAU;
 use core::fmt;
-use std::io::{self, Read, Write};
+use std::io::{Read, Write};
 use std::sync::Arc;
 use std::thread;
 use std::time::{Duration, Instant};
@@ -71,7 +71,8 @@ use crate::protocol::dynamixel::{
     wire_time, ErrorNumber, Instruction, PacketParser, StatusError, SyncWriteData, BAUD_RATES, BROADCAST_ID,
     INSTRUCTION_OVERHEAD, MAX_ID, STATUS_OVERHEAD,
 };
-use crate::transport::{Cause, IoOp, TransportError};
+use crate::transport::serial::{self, SerialPort};
+use crate::transport::TransportError;
 
 pub use super::mit::Direction;
 
@@ -595,8 +596,9 @@ impl Reply {
 /// N X-series servos on a DYNAMIXEL bus (module docs).
 #[derive(Debug)]
 pub struct DynamixelActuators<P> {
-    port: P,
-    label: Arc<str>,
+    /// The stream with its read buffer and a queue of instruction packets (the serial layer
+    /// shared with SLCAN); errors name it (`"serial port /dev/ttyUSB0"`).
+    port: SerialPort<P, READ_CHUNK, TX_CAPACITY>,
     servos: Vec<Servo>,
     /// `by_id[id]` is the servo's index + 1, 0 for none.
     by_id: [u8; 256],
@@ -605,12 +607,6 @@ pub struct DynamixelActuators<P> {
     tx_timeout: Duration,
     max_bytes_per_read: usize,
     parser: PacketParser<RX_CAPACITY>,
-    rx: [u8; READ_CHUNK],
-    rx_pos: usize,
-    rx_len: usize,
-    tx: [u8; TX_CAPACITY],
-    tx_pos: usize,
-    tx_len: usize,
     /// Servos asked by the last SYNC_READ that have not answered yet.
     outstanding: u32,
     pending: Vec<Option<JointReading>>,
@@ -629,12 +625,8 @@ impl DynamixelActuators<serialport::TTYPort> {
     pub fn open(path: &str, baud: u32, mut config: DynamixelConfig) -> Result<Self, DynamixelError> {
         config.baud = baud;
         validate(&config).map_err(DynamixelError::Config)?;
-        let label: Arc<str> = Arc::from(format!("serial port {path}"));
-        let port = serialport::new(path, baud)
-            .timeout(Duration::ZERO)
-            .open_native()
-            .map_err(|e| DynamixelError::Port(TransportError::new(label.clone(), Cause::Open(e))))?;
-        let mut driver = Self::with_label(port, label, config)?;
+        let port = serial::open(path, baud).map_err(DynamixelError::Port)?;
+        let mut driver = Self::with_label(port, serial::label(path), config)?;
         if let Some(w) = usb_latency_warning(path) {
             driver.warnings.push(w);
         }
@@ -675,8 +667,7 @@ impl<P: Read + Write> DynamixelActuators<P> {
             by_id[usize::from(s.id)] = (i + 1) as u8;
         }
         Ok(Self {
-            port,
-            label,
+            port: SerialPort::new(port, label),
             pending: vec![None; servos.len()],
             servos,
             by_id,
@@ -685,12 +676,6 @@ impl<P: Read + Write> DynamixelActuators<P> {
             tx_timeout: config.tx_timeout,
             max_bytes_per_read: config.max_bytes_per_read.max(1),
             parser: PacketParser::new(),
-            rx: [0; READ_CHUNK],
-            rx_pos: 0,
-            rx_len: 0,
-            tx: [0; TX_CAPACITY],
-            tx_pos: 0,
-            tx_len: 0,
             outstanding: 0,
             stats: DxlStats::default(),
             warnings: config.timing_warning().into_iter().collect(),
@@ -726,43 +711,17 @@ impl<P: Read + Write> DynamixelActuators<P> {
 
     /// The port.
     pub fn port(&self) -> &P {
-        &self.port
+        self.port.get_ref()
     }
 
     /// Gives the port back.
     pub fn into_port(self) -> P {
-        self.port
-    }
-
-    fn port_error(&self, op: IoOp, source: io::Error) -> DynamixelError {
-        DynamixelError::Port(TransportError::new(self.label.clone(), Cause::Io { op, source }))
-    }
-
-    fn end_of_stream(&self) -> DynamixelError {
-        DynamixelError::Port(TransportError::new(self.label.clone(), Cause::EndOfStream))
+        self.port.into_inner()
     }
 
     /// Writes pending output; `Ok(true)` once none is left.
     fn write_pending(&mut self) -> Result<bool, DynamixelError> {
-        while self.tx_pos < self.tx_len {
-            match self.port.write(&self.tx[self.tx_pos..self.tx_len]) {
-                Ok(0) => {
-                    self.tx_pos = self.tx_len;
-                    return Err(self.end_of_stream());
-                }
-                Ok(n) => self.tx_pos += n.min(self.tx_len - self.tx_pos),
-                Err(e) if would_block(&e) => return Ok(false),
-                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-                Err(e) => {
-                    // The rest of a packet is worthless once the port has failed.
-                    self.tx_pos = self.tx_len;
-                    return Err(self.port_error(IoOp::Write, e));
-                }
-            }
-        }
-        self.tx_pos = 0;
-        self.tx_len = 0;
-        Ok(true)
+        self.port.write_pending().map_err(DynamixelError::Port)
     }
 
     /// Waits (spinning) at most `tx_timeout` for pending output to leave.
@@ -781,29 +740,11 @@ impl<P: Read + Write> DynamixelActuators<P> {
     /// Appends one instruction packet to the output buffer.
     fn queue(&mut self, id: u8, instruction: &Instruction<'_>) -> Result<(), DynamixelError> {
         // Only a packet beyond the buffer fails, and ours are far smaller.
-        let n = instruction
-            .encode(id, &mut self.tx[self.tx_len..])
+        self.port
+            .queue(|out| instruction.encode(id, out))
             .map_err(|_| DynamixelError::TransmitTimeout)?;
-        self.tx_len += n;
         self.stats.packets_tx += 1;
         Ok(())
-    }
-
-    /// Reads once into the empty read buffer; `Ok(false)` when nothing is available.
-    fn fill(&mut self) -> Result<bool, DynamixelError> {
-        loop {
-            match self.port.read(&mut self.rx) {
-                Ok(0) => return Err(self.end_of_stream()),
-                Ok(n) => {
-                    self.rx_pos = 0;
-                    self.rx_len = n.min(READ_CHUNK);
-                    return Ok(true);
-                }
-                Err(e) if would_block(&e) => return Ok(false),
-                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-                Err(e) => return Err(self.port_error(IoOp::Read, e)),
-            }
-        }
     }
 
     /// The next status packet, reading at most `budget` more bytes; `None` when the port has
@@ -832,18 +773,19 @@ impl<P: Read + Write> DynamixelActuators<P> {
                 }
                 return Ok(Some(reply));
             }
-            if self.rx_pos < self.rx_len {
-                self.rx_pos += self.parser.push(&self.rx[self.rx_pos..self.rx_len]);
+            if !self.port.unread().is_empty() {
+                let n = self.parser.push(self.port.unread());
+                self.port.consume(n);
                 continue;
             }
             if *budget == 0 {
                 self.stats.drain_limit_hits += 1;
                 return Ok(None);
             }
-            if !self.fill()? {
+            if !self.port.fill().map_err(DynamixelError::Port)? {
                 return Ok(None);
             }
-            *budget = budget.saturating_sub(self.rx_len);
+            *budget = budget.saturating_sub(self.port.unread().len());
         }
     }
 
@@ -1001,12 +943,6 @@ impl<P: Read + Write> DynamixelActuators<P> {
 /// Whether `instruction` is a READ whose answer has the size of feedback.
 fn reads_feedback_len(instruction: &Instruction<'_>) -> bool {
     matches!(instruction, Instruction::Read { length, .. } if *length == FEEDBACK_LEN)
-}
-
-/// "Nothing to do right now": `WouldBlock` from a non-blocking descriptor, `TimedOut` from
-/// serialport's zero-timeout poll.
-fn would_block(e: &io::Error) -> bool {
-    matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut)
 }
 
 /// Checks `config` and builds the servos.
@@ -1223,6 +1159,7 @@ mod tests {
     use super::*;
     use crate::protocol::dynamixel::{inst, PacketWriter, Status};
     use std::collections::VecDeque;
+    use std::io;
 
     /// A packet built by hand (an instruction where a status is expected).
     fn raw_packet(out: &mut [u8], id: u8, code: u8, params: &[u8]) -> usize {
@@ -1407,7 +1344,7 @@ mod tests {
         port.input.push_back([&a[7..], &[0x13, 0x37][..], &bad].concat());
         port.input.push_back(feedback(3, 0x80, 0, 0, -4096));
         port.input.push_back(feedback(9, 0, 0, 0, 0));
-        d.port = port;
+        *d.port.get_mut() = port;
         let mut out = [JointReading::default(); 3];
         let fresh = d.read(&mut out).unwrap();
         assert!(fresh.contains(0) && !fresh.contains(1) && fresh.contains(2));
@@ -1433,8 +1370,8 @@ mod tests {
         let mut d = DynamixelActuators::new(Script::default(), config(&[1])).unwrap();
         let mut buf = [0u8; 64];
         let n = raw_packet(&mut buf, 1, inst::PING, &[]);
-        d.port.input.push_back(buf[..n].to_vec());
-        d.port.input.push_back(feedback(1, 0x07, 0, 0, 0));
+        d.port.get_mut().input.push_back(buf[..n].to_vec());
+        d.port.get_mut().input.push_back(feedback(1, 0x07, 0, 0, 0));
         let mut out = [JointReading::default(); 1];
         assert_eq!(d.read(&mut out).unwrap(), Fresh(0));
         let s = d.stats();

@@ -4,6 +4,8 @@
 //! `Error = `[`TransportError`], so a driver written against the trait (such as
 //! [`crate::driver::mit::MitActuators`]) runs unchanged over any of them, and over a test bus.
 //!
+//! - [`serial::SerialPort`]: not a bus but the byte layer under the serial ones — one buffered,
+//!   non-blocking port, used by SLCAN here and by the DYNAMIXEL driver.
 //! - [`slcan::SlcanBus`]: an SLCAN / Lawicel adapter (CANable, CANtact, …) on a serial port, or
 //!   on anything that is `Read + Write` — the virtual robot's pty, a test double.
 //! - `socketcan::SocketCanBus` (feature `socketcan`, Linux): a kernel CAN interface (`can0`,
@@ -34,6 +36,7 @@ use crate::protocol::slcan::{Command, CR};
 
 pub use crate::protocol::slcan::CanFrame;
 
+pub mod serial;
 pub mod slcan;
 #[cfg(feature = "socketcan")]
 pub mod socketcan;
@@ -41,6 +44,15 @@ pub mod socketcan;
 pub use slcan::{SlcanBus, SlcanStats};
 #[cfg(feature = "socketcan")]
 pub use socketcan::{SocketCanBus, SocketCanStats};
+
+/// "Nothing to do right now", whatever the descriptor: `WouldBlock` (`EAGAIN`) from a
+/// non-blocking one, `TimedOut` from serialport's zero-timeout poll ([`serial`]), and `ENOBUFS`
+/// from a SocketCAN socket whose queue is full (std reports it as `Other`, but it is the same
+/// "try again later").
+pub fn would_block(e: &io::Error) -> bool {
+    matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut)
+        || e.raw_os_error() == Some(libc::ENOBUFS)
+}
 
 /// A transport failure: which port, and what happened there.
 ///

@@ -13,6 +13,9 @@
 //! fails with `TimedOut` if it is not ready (so a zero timeout is a readiness check, not
 //! "block forever"). [`SlcanBus::open`] sets it.
 //!
+//! The bytes move through the one buffered port of [`super::serial`], shared with the
+//! DYNAMIXEL driver.
+//!
 //! - `receive` pulls whatever bytes are available (one `read` per 256 bytes) into the parser
 //!   and returns the first complete frame, or `WouldBlock`. Acknowledgements (`CR`, `z`), BELLs,
 //!   other reply lines and unparseable lines are counted in [`SlcanStats`] and skipped.
@@ -33,12 +36,13 @@
 //! does not close the channel on drop: a drop inside a panic must not block on I/O, and the
 //! motors' safety belongs to the driver's `disable`.
 
-use std::io::{self, Read, Write};
+use std::io::{Read, Write};
 use std::sync::Arc;
 use std::thread;
 use std::time::{Duration, Instant};
 
-use super::{Cause, IoOp, TransportError};
+use super::serial::{self, SerialPort};
+use super::{Cause, TransportError};
 use crate::protocol::slcan::{encode, Bitrate, CanFrame, Command, Event, SlcanParser, MAX_FRAME_LINE};
 
 /// How long [`SlcanBus::open`] waits for each acknowledgement.
@@ -80,18 +84,10 @@ pub struct SlcanStats {
 /// A CAN bus behind an SLCAN adapter on a byte stream (module docs).
 #[derive(Debug)]
 pub struct SlcanBus<P> {
-    port: P,
-    /// For messages: `"serial port /dev/ttyACM0"`.
-    label: Arc<str>,
+    /// The stream, with a read buffer and room for one line of output; errors name it
+    /// (`"serial port /dev/ttyACM0"`).
+    port: SerialPort<P, READ_CHUNK, MAX_FRAME_LINE>,
     parser: SlcanParser,
-    /// Bytes read from the port, `rx[rx_pos..rx_len]` not yet taken by the parser.
-    rx: [u8; READ_CHUNK],
-    rx_pos: usize,
-    rx_len: usize,
-    /// The line being written, `tx[tx_pos..tx_len]` not yet taken by the port.
-    tx: [u8; MAX_FRAME_LINE],
-    tx_pos: usize,
-    tx_len: usize,
     ack_timeout: Duration,
     stats: SlcanStats,
 }
@@ -136,13 +132,9 @@ impl SlcanBus<serialport::TTYPort> {
         bitrate: Bitrate,
         ack_timeout: Duration,
     ) -> Result<Self, TransportError> {
-        let label: Arc<str> = Arc::from(format!("serial port {path}"));
         // Timeout zero: serialport polls for readiness and reports TimedOut at once (module docs).
-        let port = serialport::new(path, serial_baud)
-            .timeout(Duration::ZERO)
-            .open_native()
-            .map_err(|e| TransportError::new(label.clone(), Cause::Open(e)))?;
-        let mut bus = Self::with_label(port, label);
+        let port = serial::open(path, serial_baud)?;
+        let mut bus = Self::with_label(port, serial::label(path));
         bus.open_channel(bitrate, ack_timeout)?;
         Ok(bus)
     }
@@ -158,15 +150,8 @@ impl<P: Read + Write> SlcanBus<P> {
     /// As [`SlcanBus::new`], with the name errors give the port.
     pub fn with_label(port: P, label: Arc<str>) -> Self {
         Self {
-            port,
-            label,
+            port: SerialPort::new(port, label),
             parser: SlcanParser::new(),
-            rx: [0; READ_CHUNK],
-            rx_pos: 0,
-            rx_len: 0,
-            tx: [0; MAX_FRAME_LINE],
-            tx_pos: 0,
-            tx_len: 0,
             ack_timeout: DEFAULT_ACK_TIMEOUT,
             stats: SlcanStats::default(),
         }
@@ -182,7 +167,7 @@ impl<P: Read + Write> SlcanBus<P> {
     /// answers `S` or `O` with BELL, and I/O errors.
     pub fn open_channel(&mut self, bitrate: Bitrate, ack_timeout: Duration) -> Result<(), TransportError> {
         self.ack_timeout = ack_timeout;
-        self.discard_pending_output();
+        self.port.discard_output();
         // Bare CRs end any half-written command left in the adapter; their answers (CR or
         // BELL, adapters differ) are discarded with everything else still in flight.
         let deadline = Instant::now() + ack_timeout;
@@ -218,7 +203,7 @@ impl<P: Read + Write> SlcanBus<P> {
     ///
     /// `WouldBlock` while the port takes no more; I/O errors.
     pub fn flush(&mut self) -> nb::Result<(), TransportError> {
-        if self.write_pending()? {
+        if self.port.write_pending()? {
             Ok(())
         } else {
             Err(nb::Error::WouldBlock)
@@ -233,74 +218,27 @@ impl<P: Read + Write> SlcanBus<P> {
     /// Bytes held between calls: read but not yet parsed, plus output not yet written.
     /// Bounded by 256 + 31 (plus the parser's fixed 64-byte line), whatever arrives.
     pub fn buffered(&self) -> usize {
-        (self.rx_len - self.rx_pos) + (self.tx_len - self.tx_pos)
+        self.port.buffered()
     }
 
     /// The stream.
     pub fn port(&self) -> &P {
-        &self.port
+        self.port.get_ref()
     }
 
     /// The stream, mutably (for port settings; reading from it directly desynchronises the
     /// parser).
     pub fn port_mut(&mut self) -> &mut P {
-        &mut self.port
+        self.port.get_mut()
     }
 
     /// Gives the stream back; unparsed input and unwritten output are dropped.
     pub fn into_port(self) -> P {
-        self.port
+        self.port.into_inner()
     }
 
     fn error(&self, cause: Cause) -> TransportError {
-        TransportError::new(self.label.clone(), cause)
-    }
-
-    fn io_error(&self, op: IoOp, source: io::Error) -> TransportError {
-        self.error(Cause::Io { op, source })
-    }
-
-    /// Writes pending output; `Ok(true)` once none is left, `Ok(false)` if the port would block.
-    fn write_pending(&mut self) -> Result<bool, TransportError> {
-        while self.tx_pos < self.tx_len {
-            match self.port.write(&self.tx[self.tx_pos..self.tx_len]) {
-                Ok(0) => {
-                    self.discard_pending_output();
-                    return Err(self.error(Cause::EndOfStream));
-                }
-                Ok(n) => self.tx_pos += n.min(self.tx_len - self.tx_pos),
-                Err(e) if would_block(&e) => return Ok(false),
-                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-                Err(e) => {
-                    // The rest of a line is worthless once the port has failed.
-                    self.discard_pending_output();
-                    return Err(self.io_error(IoOp::Write, e));
-                }
-            }
-        }
-        Ok(true)
-    }
-
-    fn discard_pending_output(&mut self) {
-        self.tx_pos = 0;
-        self.tx_len = 0;
-    }
-
-    /// Reads once into the empty read buffer; `Ok(false)` when nothing is available.
-    fn fill(&mut self) -> Result<bool, TransportError> {
-        loop {
-            match self.port.read(&mut self.rx) {
-                Ok(0) => return Err(self.error(Cause::EndOfStream)),
-                Ok(n) => {
-                    self.rx_pos = 0;
-                    self.rx_len = n.min(READ_CHUNK);
-                    return Ok(true);
-                }
-                Err(e) if would_block(&e) => return Ok(false),
-                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-                Err(e) => return Err(self.io_error(IoOp::Read, e)),
-            }
-        }
+        self.port.error(cause)
     }
 
     /// The next parser event, reading from the port as needed; `None` when the port has
@@ -323,46 +261,48 @@ impl<P: Read + Write> SlcanBus<P> {
                 };
                 return Ok(Some(rx));
             }
-            if self.rx_pos < self.rx_len {
+            if !self.port.unread().is_empty() {
                 // After the drain above the parser has room, so this takes at least one byte.
-                self.rx_pos += self.parser.push(&self.rx[self.rx_pos..self.rx_len]);
+                let n = self.parser.push(self.port.unread());
+                self.port.consume(n);
                 continue;
             }
-            if !self.fill()? {
+            if !self.port.fill()? {
                 return Ok(None);
             }
         }
     }
 
-    /// Writes a whole command line, waiting (sleeping) until `deadline` for the port to take it.
+    /// Writes a whole command line, waiting (sleeping) until `deadline` for the port to take it;
+    /// a line the port has not taken by then is abandoned.
     fn write_line(&mut self, line: &[u8], deadline: Instant, command: Command) -> Result<(), TransportError> {
+        let no_ack = |bus: &mut Self| {
+            bus.port.discard_output();
+            Err(bus.error(Cause::NoAck {
+                command,
+                waited: bus.ack_timeout,
+            }))
+        };
         // Finish any frame line first, so the command does not land in its middle.
-        while !self.write_pending()? {
+        while !self.port.write_pending()? {
             if Instant::now() >= deadline {
-                return Err(self.error(Cause::NoAck {
-                    command,
-                    waited: self.ack_timeout,
-                }));
+                return no_ack(self);
             }
             thread::sleep(POLL_INTERVAL);
         }
-        let mut rest = line;
-        while !rest.is_empty() {
-            match self.port.write(rest) {
-                Ok(0) => return Err(self.error(Cause::EndOfStream)),
-                Ok(n) => rest = rest.get(n..).unwrap_or_default(),
-                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-                Err(e) if would_block(&e) => {
-                    if Instant::now() >= deadline {
-                        return Err(self.error(Cause::NoAck {
-                            command,
-                            waited: self.ack_timeout,
-                        }));
-                    }
-                    thread::sleep(POLL_INTERVAL);
-                }
-                Err(e) => return Err(self.io_error(IoOp::Write, e)),
+        // Every command is a few bytes, far below the line buffer.
+        self.port
+            .queue(|out| {
+                let out = out.get_mut(..line.len()).ok_or(())?;
+                out.copy_from_slice(line);
+                Ok(line.len())
+            })
+            .map_err(|()| self.error(Cause::InvalidFrame))?;
+        while !self.port.write_pending()? {
+            if Instant::now() >= deadline {
+                return no_ack(self);
             }
+            thread::sleep(POLL_INTERVAL);
         }
         Ok(())
     }
@@ -371,8 +311,8 @@ impl<P: Read + Write> SlcanBus<P> {
     fn discard_input(&mut self, quiet: Duration, until: Instant) -> Result<(), TransportError> {
         let mut last_byte = Instant::now();
         loop {
-            self.rx_pos = self.rx_len;
-            if self.fill()? {
+            self.port.discard_input();
+            if self.port.fill()? {
                 last_byte = Instant::now();
             } else {
                 let now = Instant::now();
@@ -382,7 +322,7 @@ impl<P: Read + Write> SlcanBus<P> {
                 thread::sleep(POLL_INTERVAL);
             }
         }
-        self.rx_pos = self.rx_len;
+        self.port.discard_input();
         self.parser.reset();
         Ok(())
     }
@@ -416,12 +356,6 @@ impl<P: Read + Write> SlcanBus<P> {
     }
 }
 
-/// "Nothing to do right now": `WouldBlock` from a non-blocking descriptor, `TimedOut` from
-/// serialport's zero-timeout poll.
-fn would_block(e: &io::Error) -> bool {
-    matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut)
-}
-
 impl<P: Read + Write> embedded_can::nb::Can for SlcanBus<P> {
     type Frame = CanFrame;
     type Error = TransportError;
@@ -429,23 +363,23 @@ impl<P: Read + Write> embedded_can::nb::Can for SlcanBus<P> {
     /// Queues `frame` (module docs). Never displaces a frame: always `Ok(None)` on success.
     /// Real-time safe: one `write` call, or two when a remainder was pending.
     fn transmit(&mut self, frame: &CanFrame) -> nb::Result<Option<CanFrame>, TransportError> {
-        if !self.write_pending()? {
+        if !self.port.write_pending()? {
             return Err(nb::Error::WouldBlock);
         }
         // Only a frame that breaks the `Frame` contract fails to encode; `CanFrame` cannot.
-        let n = encode(frame, &mut self.tx).map_err(|_| self.error(Cause::InvalidFrame))?;
-        self.tx_pos = 0;
-        self.tx_len = n;
+        self.port
+            .queue(|out| encode(frame, out))
+            .map_err(|_| self.error(Cause::InvalidFrame))?;
         self.stats.frames_tx += 1;
         // The frame is ours now: a port that is merely full keeps the remainder for later.
-        self.write_pending()?;
+        self.port.write_pending()?;
         Ok(None)
     }
 
     /// The next received frame, or `WouldBlock`. Real-time safe: reads only what is there.
     fn receive(&mut self) -> nb::Result<CanFrame, TransportError> {
         // Output first, so a remainder does not wait for the next transmit.
-        self.write_pending()?;
+        self.port.write_pending()?;
         loop {
             match self.next_rx()? {
                 Some(Rx::Frame(frame)) => {
@@ -465,6 +399,7 @@ impl<P: Read + Write> embedded_can::nb::Can for SlcanBus<P> {
 mod tests {
     use super::*;
     use crate::motor::ErrorKind;
+    use std::io;
     use crate::protocol::slcan::BELL;
     use embedded_can::nb::Can;
     use embedded_can::{Frame, StandardId};

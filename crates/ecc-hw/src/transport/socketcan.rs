@@ -20,7 +20,7 @@ use std::sync::Arc;
 use ::socketcan::{CanSocket, Socket};
 use embedded_can::Frame;
 
-use super::{Cause, IoOp, TransportError};
+use super::{would_block, Cause, IoOp, TransportError};
 use crate::protocol::slcan::CanFrame;
 
 /// The `socketcan` crate's classic frame.
@@ -122,11 +122,6 @@ pub fn from_socketcan(frame: &SocketFrame) -> Option<CanFrame> {
         SocketFrame::Remote(_) => CanFrame::new_remote(frame.id(), frame.dlc()),
         SocketFrame::Error(_) => None,
     }
-}
-
-/// "Try again later": `EAGAIN`/`EWOULDBLOCK`, and `ENOBUFS` (module docs).
-fn would_block(e: &io::Error) -> bool {
-    e.kind() == io::ErrorKind::WouldBlock || e.raw_os_error() == Some(libc::ENOBUFS)
 }
 
 impl embedded_can::nb::Can for SocketCanBus {

@@ -51,7 +51,6 @@
 //! bad configuration or a device that cannot be opened — in which case no motor was enabled.
 
 use std::collections::BTreeSet;
-use std::fmt;
 use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -254,6 +253,10 @@ pub struct AppConfig {
     /// The virtual robot's table, as written (see [`Self::virtual_robot`]).
     #[serde(rename = "virtual_robot")]
     pub virtual_robot_table: toml::Table,
+    /// The same table typed, when it was read from a file by [`Self::load`] (so its errors
+    /// carried the file's lines); else [`Self::virtual_robot`] types the table itself.
+    #[serde(skip)]
+    pub virtual_robot_typed: Option<VirtualRobotConfig>,
     /// `--mismatch` (command line only; overrides the table).
     #[serde(skip)]
     pub mismatch: Option<f64>,
@@ -289,26 +292,67 @@ impl Default for AppConfig {
             walker: WalkerConfig::default(),
             realtime: RealtimeConfig::default(),
             virtual_robot_table: toml::Table::new(),
+            virtual_robot_typed: None,
             mismatch: None,
             no_log: false,
         }
     }
 }
 
-/// A configuration or set-up error: always before any motor is enabled.
-#[derive(Debug)]
-pub struct SetupError(pub String);
-
-impl fmt::Display for SetupError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
+/// A configuration or set-up error: always before any motor is enabled. Each variant keeps the
+/// typed error it came from ([`std::error::Error::source`]); `Display` is the one line printed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SetupError {
+    /// A check of this program's own configuration (motor entries, duration, bus keys).
+    #[error("{0}")]
+    Config(String),
+    /// The configuration file could not be read.
+    #[error("{}: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The configuration file is not valid TOML of this format (the message has the line).
+    #[error("{}: {source}", path.display())]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The parser's error.
+        #[source]
+        source: toml::de::Error,
+    },
+    /// The `[walker]` section.
+    #[error(transparent)]
+    Walker(#[from] crate::walker::WalkerConfigError),
+    /// The walker's model parameters.
+    #[error("walker.model: {0}")]
+    Model(#[source] ecc_core::error::ParamError),
+    /// The `[virtual_robot]` section.
+    #[error("virtual_robot: {0}")]
+    VirtualRobotConfig(#[from] crate::virtual_robot::ConfigError),
+    /// The virtual robot could not start.
+    #[error("virtual robot: {0}")]
+    VirtualRobot(#[from] crate::virtual_robot::VirtualRobotError),
+    /// The CAN bus could not be opened.
+    #[error(transparent)]
+    Transport(#[from] crate::transport::TransportError),
+    /// The MIT-mode motors' driver.
+    #[error(transparent)]
+    Mit(#[from] crate::driver::mit::MitError<crate::transport::TransportError>),
+    /// The DYNAMIXEL driver.
+    #[error(transparent)]
+    Dynamixel(#[from] crate::driver::dynamixel::DynamixelError),
+    /// The log could not be started.
+    #[error("log: {0}")]
+    Log(#[from] ecc_sim::log::LogError),
 }
 
-impl std::error::Error for SetupError {}
-
 fn err(msg: impl Into<String>) -> SetupError {
-    SetupError(msg.into())
+    SetupError::Config(msg.into())
 }
 
 impl AppConfig {
@@ -317,8 +361,23 @@ impl AppConfig {
     /// # Errors
     /// The file cannot be read or parsed (the message names the key and the line).
     pub fn load(path: &std::path::Path) -> Result<Self, SetupError> {
-        let text = std::fs::read_to_string(path).map_err(|e| err(format!("{}: {e}", path.display())))?;
-        toml::from_str(&text).map_err(|e| err(format!("{}: {e}", path.display())))
+        let text = std::fs::read_to_string(path).map_err(|source| SetupError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let parse = |source| SetupError::Parse {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mut cfg: Self = toml::from_str(&text).map_err(parse)?;
+        // `[virtual_robot]` typed from the file's own text, so an error in it names its line.
+        #[derive(serde::Deserialize)]
+        struct Section {
+            virtual_robot: Option<VirtualRobotConfig>,
+        }
+        let section: Section = toml::from_str(&text).map_err(parse)?;
+        cfg.virtual_robot_typed = section.virtual_robot;
+        Ok(cfg)
     }
 
     /// Applies the command line over the file.
@@ -499,14 +558,20 @@ impl AppConfig {
     /// # Errors
     /// The robot's validation error, naming the key.
     pub fn virtual_robot(&self) -> Result<VirtualRobotConfig, SetupError> {
-        let mut t = self.virtual_robot_table.clone();
-        t.entry("mismatch")
-            .or_insert(toml::Value::Float(DEFAULT_MISMATCH));
-        if let Some(m) = self.mismatch {
-            t.insert("mismatch".into(), toml::Value::Float(m));
+        let mut vr = match &self.virtual_robot_typed {
+            Some(vr) => vr.clone(),
+            None => toml::Value::Table(self.virtual_robot_table.clone())
+                .try_into()
+                .map_err(crate::virtual_robot::ConfigError::from)?,
+        };
+        if !self.virtual_robot_table.contains_key("mismatch") {
+            vr.mismatch = DEFAULT_MISMATCH;
         }
-        let text = toml::to_string(&t).map_err(|e| err(format!("virtual_robot: {e}")))?;
-        VirtualRobotConfig::from_toml_str(&text).map_err(|e| err(format!("virtual_robot: {e}")))
+        if let Some(m) = self.mismatch {
+            vr.mismatch = m;
+        }
+        vr.validate()?;
+        Ok(vr)
     }
 
     fn check(&self) -> Result<(), SetupError> {
@@ -556,23 +621,8 @@ fn ranges_of(m: &MotorEntry) -> Result<MitRanges, SetupError> {
 }
 
 fn bitrate(b: u32) -> Result<Bitrate, SetupError> {
-    Ok(match b {
-        10_000 => Bitrate::K10,
-        20_000 => Bitrate::K20,
-        50_000 => Bitrate::K50,
-        100_000 => Bitrate::K100,
-        125_000 => Bitrate::K125,
-        250_000 => Bitrate::K250,
-        500_000 => Bitrate::K500,
-        750_000 => Bitrate::K750,
-        1_000_000 => Bitrate::M1,
-        83_333 => Bitrate::K83_3,
-        other => {
-            return Err(err(format!(
-                "bus.bitrate: {other} bit/s is not an SLCAN rate (10k … 1M)"
-            )))
-        }
-    })
+    Bitrate::from_bits_per_second(b)
+        .ok_or_else(|| err(format!("bus.bitrate: {b} bit/s is not an SLCAN rate (10k … 1M)")))
 }
 
 /// Everything a finished run produced.
@@ -594,9 +644,8 @@ pub fn execute(cfg: &AppConfig, stop: Arc<AtomicBool>) -> Result<Outcome, SetupE
     cfg.check()?;
     // Every motor entry is checked before anything opens, whichever bus is used.
     cfg.motor_slots()?;
-    let mut walker = Walker::new(cfg.walker.clone()).map_err(|e| err(e.to_string()))?;
-    let model = CompassModel::new(cfg.walker.params().map_err(|e| err(e.to_string()))?)
-        .map_err(|e| err(format!("walker.model: {e}")))?;
+    let mut walker = Walker::new(cfg.walker.clone())?;
+    let model = CompassModel::new(cfg.walker.params()?).map_err(SetupError::Model)?;
     let opts = LoopOptions {
         duration: Duration::from_secs_f64(cfg.duration),
         rt: RtOptions {
@@ -624,18 +673,19 @@ pub fn execute(cfg: &AppConfig, stop: Arc<AtomicBool>) -> Result<Outcome, SetupE
                 VirtualBus::Dynamixel => Err(cfg.dynamixel_config()?),
                 VirtualBus::Slcan => Ok(cfg.mit_config()?),
             };
-            let robot = VirtualRobot::spawn(vr).map_err(|e| err(format!("virtual robot: {e}")))?;
+            let rate = bitrate(cfg.bus.bitrate)?;
+            let robot = VirtualRobot::spawn(vr)?;
             let path = robot.path().to_string_lossy().into_owned();
             let out = match drivers {
-                Ok(mit) => SlcanBus::open(&path, cfg.bus.serial_baud, bitrate(cfg.bus.bitrate)?)
-                    .map_err(|e| err(e.to_string()))
-                    .and_then(|bus| MitActuators::new(bus, mit).map_err(|e| err(e.to_string())))
+                Ok(mit) => SlcanBus::open(&path, cfg.bus.serial_baud, rate)
+                    .map_err(SetupError::from)
+                    .and_then(|bus| Ok(MitActuators::new(bus, mit)?))
                     .and_then(|act| {
                         let meta = meta(cfg, &format!("virtual robot (SLCAN + MIT motors) on {path}"));
                         drive(act, &mut walker, &opts, &stop, meta, model, log, slcan_corrupt)
                     }),
                 Err(dxl) => DynamixelActuators::open(&path, dxl_baud, dxl)
-                    .map_err(|e| err(e.to_string()))
+                    .map_err(SetupError::from)
                     .and_then(|act| {
                         let meta = meta(cfg, &format!("virtual robot (DYNAMIXEL) on {path}"));
                         drive(act, &mut walker, &opts, &stop, meta, model, log, dxl_corrupt)
@@ -654,9 +704,8 @@ pub fn execute(cfg: &AppConfig, stop: Arc<AtomicBool>) -> Result<Outcome, SetupE
                 ));
             };
             let mit = cfg.mit_config()?;
-            let bus = SlcanBus::open(port, cfg.bus.serial_baud, bitrate(cfg.bus.bitrate)?)
-                .map_err(|e| err(e.to_string()))?;
-            let act = MitActuators::new(bus, mit).map_err(|e| err(e.to_string()))?;
+            let bus = SlcanBus::open(port, cfg.bus.serial_baud, bitrate(cfg.bus.bitrate)?)?;
+            let act = MitActuators::new(bus, mit)?;
             let meta = meta(cfg, &format!("SLCAN on {port}"));
             drive(act, &mut walker, &opts, &stop, meta, model, log, slcan_corrupt)
         }
@@ -666,8 +715,7 @@ pub fn execute(cfg: &AppConfig, stop: Arc<AtomicBool>) -> Result<Outcome, SetupE
                     "bus.port: a DYNAMIXEL bus needs a serial port (--port /dev/ttyUSB0)",
                 ));
             };
-            let act = DynamixelActuators::open(port, cfg.bus.baud, cfg.dynamixel_config()?)
-                .map_err(|e| err(e.to_string()))?;
+            let act = DynamixelActuators::open(port, cfg.bus.baud, cfg.dynamixel_config()?)?;
             for w in act.warnings() {
                 eprintln!("ecc-controller: warning: {w}");
             }
@@ -693,8 +741,8 @@ fn socketcan(
         ));
     };
     let mit = cfg.mit_config()?;
-    let bus = crate::transport::socketcan::SocketCanBus::open(iface).map_err(|e| err(e.to_string()))?;
-    let act = MitActuators::new(bus, mit).map_err(|e| err(e.to_string()))?;
+    let bus = crate::transport::socketcan::SocketCanBus::open(iface)?;
+    let act = MitActuators::new(bus, mit)?;
     let meta = meta(cfg, &format!("SocketCAN on {iface}"));
     drive(
         act,
@@ -763,7 +811,7 @@ fn drive<A: Actuators>(
     mut corrupt: impl FnMut(&A) -> u64,
 ) -> Result<Outcome, SetupError> {
     let log = if target.enabled {
-        Some(LogThread::spawn(target.path, meta, model).map_err(|e| err(format!("log: {e}")))?)
+        Some(LogThread::spawn(target.path, meta, model)?)
     } else {
         None
     };
@@ -874,6 +922,7 @@ pub fn main() -> ExitCode {
             Ok(c) => c,
             Err(e) => {
                 eprintln!("ecc-controller: {e}");
+                eprintln!("ecc-controller: no motor was enabled");
                 return ExitCode::from(2);
             }
         },

@@ -172,6 +172,15 @@ impl Bitrate {
         Self::ALL.get(usize::from(code)).copied()
     }
 
+    /// The rate of exactly `bps` bits per second (`S9`'s 83.3 kbit/s as `83_300` or
+    /// `83_333`), if SLCAN has one: the check a configuration can make before any port opens.
+    pub fn from_bits_per_second(bps: u32) -> Option<Self> {
+        match bps {
+            83_333 => Some(Self::K83_3),
+            _ => Self::ALL.into_iter().find(|b| b.bits_per_second() == bps),
+        }
+    }
+
     /// Bits per second (CANable's reading of `S7`).
     pub const fn bits_per_second(self) -> u32 {
         match self {
@@ -1229,6 +1238,12 @@ mod tests {
         assert_eq!(Bitrate::M1.bits_per_second(), 1_000_000);
         assert_eq!(Bitrate::from_code(7), Some(Bitrate::K750));
         assert_eq!(Bitrate::from_code(10), None);
+        for b in Bitrate::ALL {
+            assert_eq!(Bitrate::from_bits_per_second(b.bits_per_second()), Some(b));
+        }
+        assert_eq!(Bitrate::from_bits_per_second(83_333), Some(Bitrate::K83_3));
+        assert_eq!(Bitrate::from_bits_per_second(800_000), None);
+        assert_eq!(Bitrate::from_bits_per_second(0), None);
     }
 
     #[test]

@@ -59,10 +59,8 @@
 //! own `1 + p u`, `u` uniform in `[-1, 1)` from a Xoshiro256++ generator seeded with `s` (drawn in
 //! that order), and `l = a + b`. See [`mismatched`].
 
-use std::fmt;
 use std::path::Path;
 
-use ecc_core::error::ParamError;
 use ecc_core::params::{CompassParams, MAX_SLOPE};
 use ecc_core::state::CompassState;
 use ecc_sim::FallConfig;
@@ -73,8 +71,11 @@ use serde::{Deserialize, Deserializer};
 use crate::protocol::mit::MitRanges;
 use crate::robot::{Leg, JOINTS};
 
-use super::dxl_device::DynamixelServosConfig;
+use crate::protocol::dynamixel::{BAUD_RATES, MAX_ID};
+
+pub use super::error::ConfigError;
 use super::faults::FaultsConfig;
+pub use super::plant::fold_feet;
 use super::plant::{FootParams, PlantConfig};
 
 /// Everything that can be set on the virtual robot. See the [module docs](self) for the TOML
@@ -179,8 +180,10 @@ impl Default for FeetConfig {
 #[serde(default, deny_unknown_fields)]
 pub struct InitialConfig {
     /// `[theta1 (stance), theta2 (swing)]`, rad.
+    #[serde(deserialize_with = "crate::serde_exact::array")]
     pub theta: [f64; 2],
     /// `[dtheta1, dtheta2]` at release, rad/s.
+    #[serde(deserialize_with = "crate::serde_exact::array")]
     pub dtheta: [f64; 2],
     /// The stance leg, `"A"` or `"B"`.
     #[serde(deserialize_with = "de_leg")]
@@ -256,6 +259,7 @@ impl RangesPreset {
 #[serde(default, deny_unknown_fields)]
 pub struct MotorsConfig {
     /// CAN ids (standard, and at most 255: the reply echoes the id in one byte).
+    #[serde(deserialize_with = "crate::serde_exact::array")]
     pub ids: [u16; JOINTS],
     /// CAN id the replies are sent with (Katz's firmware: `CAN_MASTER` = 0).
     pub reply_id: u16,
@@ -276,8 +280,10 @@ pub struct MotorsConfig {
     /// Temperature in 8-byte replies, °C.
     pub temperature: f64,
     /// Each motor's sense relative to its joint (`1` or `-1`).
+    #[serde(deserialize_with = "crate::serde_exact::array")]
     pub direction: [i8; JOINTS],
     /// Each motor's raw encoder reading at joint zero, rad (before any set-zero).
+    #[serde(deserialize_with = "crate::serde_exact::array")]
     pub offset: [f64; JOINTS],
     /// A motor whose last command is older than this (ms) drops it, as Katz's `CAN_TIMEOUT`;
     /// 0 disables the timeout.
@@ -338,54 +344,110 @@ impl Default for FallsConfig {
     }
 }
 
-/// Why a configuration was refused.
-#[derive(Debug, Clone, PartialEq)]
-#[non_exhaustive]
-pub enum ConfigError {
-    /// The file could not be read.
-    Io {
-        /// The path.
-        path: String,
-        /// The OS error.
-        message: String,
-    },
-    /// TOML syntax, an unknown key or a wrong type (the message names the key).
-    Parse(String),
-    /// A value out of range.
-    Invalid {
-        /// The dotted key, e.g. `feet.inertia`.
-        field: String,
-        /// What is wrong.
-        message: String,
-    },
+/// The `[dynamixel]` section: the servos of `bus = "dynamixel"`.
+///
+/// ```toml
+/// [dynamixel]
+/// ids = [1, 2, 3]            # hip, ankle A, ankle B
+/// model_number = 1020        # XM430-W350
+/// firmware = 48
+/// baud = 4000000             # wire time of the answers
+/// return_delay_us = 500      # factory Return Delay Time (250 x 2 us); the driver may change it
+/// current_unit_ma = 2.69
+/// torque_constant = 1.78     # N m / A
+/// current_limit = 1193       # raw units
+/// input_voltage = 12.0       # V
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DynamixelServosConfig {
+    /// Ids of hip, ankle A, ankle B (0..=252, distinct).
+    #[serde(deserialize_with = "crate::serde_exact::array")]
+    pub ids: [u8; JOINTS],
+    /// Model Number(0).
+    pub model_number: u16,
+    /// Firmware Version(6).
+    pub firmware: u8,
+    /// Bus baud rate, bit/s: sets the wire time of every packet.
+    pub baud: u32,
+    /// Return Delay Time at power-up, µs (0..=508).
+    pub return_delay_us: u16,
+    /// One unit of Goal/Present Current, mA.
+    pub current_unit_ma: f64,
+    /// Output torque per ampere, N·m/A.
+    pub torque_constant: f64,
+    /// Current Limit(38), raw units.
+    pub current_limit: u16,
+    /// Present Input Voltage, V.
+    pub input_voltage: f64,
 }
 
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Io { path, message } => write!(f, "virtual robot config {path}: {message}"),
-            Self::Parse(message) => write!(f, "virtual robot config: {message}"),
-            Self::Invalid { field, message } => write!(f, "virtual robot config `{field}`: {message}"),
+impl Default for DynamixelServosConfig {
+    fn default() -> Self {
+        Self {
+            ids: [1, 2, 3],
+            model_number: 1020,
+            firmware: 48,
+            baud: 4_000_000,
+            return_delay_us: 500,
+            current_unit_ma: 2.69,
+            torque_constant: 4.1 / 2.3,
+            current_limit: 1193,
+            input_voltage: 12.0,
         }
     }
 }
 
-impl std::error::Error for ConfigError {}
+fn invalid(field: &str, message: String) -> ConfigError {
+    ConfigError::invalid(format!("dynamixel.{field}"), message)
+}
 
-impl ConfigError {
-    fn invalid(field: impl Into<String>, message: impl Into<String>) -> Self {
-        Self::Invalid {
-            field: field.into(),
-            message: message.into(),
+impl DynamixelServosConfig {
+    /// Checks every field; the error names it (`dynamixel.ids`, …).
+    ///
+    /// # Errors
+    /// [`ConfigError::Invalid`].
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        for (i, &id) in self.ids.iter().enumerate() {
+            if id > MAX_ID {
+                return Err(invalid("ids", format!("id {id} is not a device id (0..=252)")));
+            }
+            if self.ids[..i].contains(&id) {
+                return Err(invalid("ids", format!("id {id} is used twice")));
+            }
         }
-    }
-
-    /// The dotted key of an [`ConfigError::Invalid`] error.
-    pub fn field(&self) -> Option<&str> {
-        match self {
-            Self::Invalid { field, .. } => Some(field),
-            _ => None,
+        if !BAUD_RATES.contains(&self.baud) {
+            return Err(invalid(
+                "baud",
+                format!(
+                    "{} is not a DYNAMIXEL baud rate ({})",
+                    self.baud,
+                    BAUD_RATES.map(|b| b.to_string()).join(", ")
+                ),
+            ));
         }
+        if self.return_delay_us > 508 {
+            return Err(invalid(
+                "return_delay_us",
+                format!("{} must be at most 508", self.return_delay_us),
+            ));
+        }
+        for (field, v) in [
+            ("current_unit_ma", self.current_unit_ma),
+            ("torque_constant", self.torque_constant),
+            ("input_voltage", self.input_voltage),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(invalid(field, format!("{v} must be positive")));
+            }
+        }
+        if self.current_limit == 0 || self.current_limit > i16::MAX as u16 {
+            return Err(invalid(
+                "current_limit",
+                format!("{} must lie in [1, 32767]", self.current_limit),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -407,17 +469,13 @@ fn check(field: &str, value: f64, lo: f64, hi: f64, unit: &str) -> Result<(), Co
     Ok(())
 }
 
-fn from_param(prefix: &str, e: ParamError) -> ConfigError {
-    ConfigError::invalid(format!("{prefix}{}", e.field), e.to_string())
-}
-
 impl VirtualRobotConfig {
     /// Parses and validates a TOML document.
     ///
     /// # Errors
     /// [`ConfigError::Parse`] for TOML errors and unknown keys, then as [`Self::validate`].
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
-        let cfg: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        let cfg: Self = toml::from_str(text)?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -427,9 +485,9 @@ impl VirtualRobotConfig {
     /// # Errors
     /// [`ConfigError::Io`], then as [`Self::from_toml_str`].
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
-            path: path.display().to_string(),
-            message: e.to_string(),
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.to_path_buf(),
+            source,
         })?;
         Self::from_toml_str(&text)
     }
@@ -526,9 +584,7 @@ impl VirtualRobotConfig {
         }
 
         // The derived plant must itself be a valid compass machine.
-        self.plant_params()
-            .validate()
-            .map_err(|e| from_param("plant.", e))?;
+        self.plant_params().validate().map_err(ConfigError::plant)?;
         Ok(())
     }
 
@@ -593,22 +649,6 @@ pub fn mismatched(base: CompassParams, p: f64, seed: Option<u64>) -> CompassPara
     out
 }
 
-/// Folds a point mass `m_f` at each ankle into the compass legs: leg mass `m + m_f`, its CoM at
-/// `a' = m a / (m + m_f)` from the foot, `b' = l - a'`. Mass and centre of mass of each leg are
-/// preserved (so gravity, the ground reaction and linear momentum are exact); the plant module
-/// docs say what is not. `m_f = 0` returns `p` bit for bit.
-pub fn fold_feet(p: CompassParams, m_f: f64) -> CompassParams {
-    if m_f == 0.0 {
-        return p;
-    }
-    let mut out = p;
-    let m = p.m + m_f;
-    out.m = m;
-    out.a = p.m * p.a / m;
-    out.b = p.l - out.a;
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -662,7 +702,7 @@ mod tests {
             assert!(e.to_string().contains(field));
         }
         let e = VirtualRobotConfig::from_toml_str("[motors]\nidz = [1, 2, 3]").unwrap_err();
-        assert!(matches!(&e, ConfigError::Parse(m) if m.contains("idz")), "{e}");
+        assert!(matches!(&e, ConfigError::Parse(m) if m.to_string().contains("idz")), "{e}");
         let e = VirtualRobotConfig::from_toml_str("[initial]\nstance = \"C\"").unwrap_err();
         assert!(matches!(e, ConfigError::Parse(_)));
         let e = VirtualRobotConfig::from_file(Path::new("/nonexistent/vr.toml")).unwrap_err();

@@ -50,16 +50,16 @@ use core::f64::consts::TAU;
 
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
-use serde::Deserialize;
 
 use crate::protocol::dynamixel::{
-    inst, wire_time, ErrorNumber, Instruction, PacketParser, ParseError, Status, StatusError, BAUD_RATES,
-    BROADCAST_ID, MAX_ID, STATUS_OVERHEAD,
+    inst, wire_time, ErrorNumber, Instruction, PacketParser, ParseError, Status, StatusError, BROADCAST_ID, MAX_ID,
+    STATUS_OVERHEAD,
 };
 use crate::robot::JOINTS;
 
 use super::clock::RealTimePlant;
-use super::config::{ConfigError, VirtualRobotConfig};
+pub use super::config::DynamixelServosConfig;
+use super::config::VirtualRobotConfig;
 use super::device::DeviceCounters;
 use super::faults::{Action, FaultInjector, FaultStats, Wire};
 use super::plant::JointLaw;
@@ -71,115 +71,6 @@ pub const TABLE_LEN: usize = 147;
 pub const MAX_STATUS: usize = STATUS_OVERHEAD + TABLE_LEN + TABLE_LEN / 3 + 1;
 /// Largest instruction packet accepted (longer ones are refused by the parser).
 const MAX_INSTRUCTION: usize = 512;
-
-/// The `[dynamixel]` section: the servos of `bus = "dynamixel"`.
-///
-/// ```toml
-/// [dynamixel]
-/// ids = [1, 2, 3]            # hip, ankle A, ankle B
-/// model_number = 1020        # XM430-W350
-/// firmware = 48
-/// baud = 4000000             # wire time of the answers
-/// return_delay_us = 500      # factory Return Delay Time (250 x 2 us); the driver may change it
-/// current_unit_ma = 2.69
-/// torque_constant = 1.78     # N m / A
-/// current_limit = 1193       # raw units
-/// input_voltage = 12.0       # V
-/// ```
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct DynamixelServosConfig {
-    /// Ids of hip, ankle A, ankle B (0..=252, distinct).
-    pub ids: [u8; JOINTS],
-    /// Model Number(0).
-    pub model_number: u16,
-    /// Firmware Version(6).
-    pub firmware: u8,
-    /// Bus baud rate, bit/s: sets the wire time of every packet.
-    pub baud: u32,
-    /// Return Delay Time at power-up, µs (0..=508).
-    pub return_delay_us: u16,
-    /// One unit of Goal/Present Current, mA.
-    pub current_unit_ma: f64,
-    /// Output torque per ampere, N·m/A.
-    pub torque_constant: f64,
-    /// Current Limit(38), raw units.
-    pub current_limit: u16,
-    /// Present Input Voltage, V.
-    pub input_voltage: f64,
-}
-
-impl Default for DynamixelServosConfig {
-    fn default() -> Self {
-        Self {
-            ids: [1, 2, 3],
-            model_number: 1020,
-            firmware: 48,
-            baud: 4_000_000,
-            return_delay_us: 500,
-            current_unit_ma: 2.69,
-            torque_constant: 4.1 / 2.3,
-            current_limit: 1193,
-            input_voltage: 12.0,
-        }
-    }
-}
-
-fn invalid(field: &str, message: String) -> ConfigError {
-    ConfigError::Invalid {
-        field: format!("dynamixel.{field}"),
-        message,
-    }
-}
-
-impl DynamixelServosConfig {
-    /// Checks every field; the error names it (`dynamixel.ids`, …).
-    ///
-    /// # Errors
-    /// [`ConfigError::Invalid`].
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        for (i, &id) in self.ids.iter().enumerate() {
-            if id > MAX_ID {
-                return Err(invalid("ids", format!("id {id} is not a device id (0..=252)")));
-            }
-            if self.ids[..i].contains(&id) {
-                return Err(invalid("ids", format!("id {id} is used twice")));
-            }
-        }
-        if !BAUD_RATES.contains(&self.baud) {
-            return Err(invalid(
-                "baud",
-                format!(
-                    "{} is not a DYNAMIXEL baud rate ({})",
-                    self.baud,
-                    BAUD_RATES.map(|b| b.to_string()).join(", ")
-                ),
-            ));
-        }
-        if self.return_delay_us > 508 {
-            return Err(invalid(
-                "return_delay_us",
-                format!("{} must be at most 508", self.return_delay_us),
-            ));
-        }
-        for (field, v) in [
-            ("current_unit_ma", self.current_unit_ma),
-            ("torque_constant", self.torque_constant),
-            ("input_voltage", self.input_voltage),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(invalid(field, format!("{v} must be positive")));
-            }
-        }
-        if self.current_limit == 0 || self.current_limit > i16::MAX as u16 {
-            return Err(invalid(
-                "current_limit",
-                format!("{} must lie in [1, 32767]", self.current_limit),
-            ));
-        }
-        Ok(())
-    }
-}
 
 /// One status packet for the host, due at a wall time.
 pub type DxlOutput = super::device::Timed<MAX_STATUS>;

@@ -56,7 +56,7 @@ use serde::Deserialize;
 
 use crate::robot::JOINTS;
 
-use super::config::ConfigError;
+use super::error::ConfigError;
 
 /// The character a text corruption writes: neither a hex digit, nor a letter that starts an
 /// SLCAN line, nor a terminator.
@@ -166,10 +166,7 @@ impl FaultsConfig {
 }
 
 fn invalid(field: impl Into<String>, message: impl Into<String>) -> ConfigError {
-    ConfigError::Invalid {
-        field: field.into(),
-        message: message.into(),
-    }
+    ConfigError::invalid(field, message)
 }
 
 impl FaultSpec {

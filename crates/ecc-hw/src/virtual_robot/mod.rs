@@ -26,6 +26,7 @@
 //! | [`clock`] | the plant on the wall clock |
 //! | [`outbox`] | the bounded queue of answers waiting for their due time |
 //! | [`config`] | [`VirtualRobotConfig`], from TOML, validated; model mismatch |
+//! | [`error`] | [`ConfigError`], the one error every section's check returns (a leaf: no module imports its container) |
 //! | [`faults`] | seeded fault injection (`[faults]`): dropped, corrupt, late replies, motor errors, stuck or jumping encoders, silent motors, a bus disconnect |
 //! | [`truth`] | [`Truth`], the ground-truth snapshot |
 //! | `runtime` | [`VirtualRobot::spawn`], the threads and the pty |
@@ -48,6 +49,7 @@ pub mod clock;
 pub mod config;
 pub mod device;
 pub mod dxl_device;
+pub mod error;
 pub mod faults;
 pub mod motor;
 pub mod outbox;

@@ -8,7 +8,7 @@
 //!   is part of the compass parameters and moves only the heel-strike surface.
 //! - **Feet as point masses** — a mass `m_f` at each ankle is folded into the leg it belongs to:
 //!   leg mass `m + m_f`, CoM `a' = m a / (m + m_f)` from the foot, `b' = l - a'`
-//!   ([`super::config::fold_feet`]). This keeps each leg's mass and centre of mass exactly, so the
+//!   ([`fold_feet`]). This keeps each leg's mass and centre of mass exactly, so the
 //!   potential energy, gravity torques, linear momentum and the ground reaction are those of the
 //!   legs with feet. What a single point mass per leg cannot carry is the pair's inertia about
 //!   its own CoM, `m m_f a² / (m + m_f)` per leg (2.0e-3 kg·m² for `m_f = 0.05` on Table 1, about
@@ -62,7 +62,6 @@ use ecc_sim::{Advance, EventKind, FallConfig, Hybrid, Outcome, SimConfig};
 
 use crate::robot::{self, Leg, ANKLE_A, ANKLE_B, HIP, JOINTS};
 
-use super::config::fold_feet;
 
 /// A motor's torque law in joint coordinates ([`robot`]'s `q`, `dq`):
 /// `tau = clamp(c - kp q - kd dq, -limit, limit)`.
@@ -574,6 +573,22 @@ impl Plant {
     pub fn hybrid(&self) -> &Hybrid<HeldTorques> {
         &self.sim
     }
+}
+
+/// Folds a point mass `m_f` at each ankle into the compass legs: leg mass `m + m_f`, its CoM at
+/// `a' = m a / (m + m_f)` from the foot, `b' = l - a'`. Mass and centre of mass of each leg are
+/// preserved (so gravity, the ground reaction and linear momentum are exact); the plant module
+/// docs say what is not. `m_f = 0` returns `p` bit for bit.
+pub fn fold_feet(p: CompassParams, m_f: f64) -> CompassParams {
+    if m_f == 0.0 {
+        return p;
+    }
+    let mut out = p;
+    let m = p.m + m_f;
+    out.m = m;
+    out.a = p.m * p.a / m;
+    out.b = p.l - out.a;
+    out
 }
 
 #[cfg(test)]

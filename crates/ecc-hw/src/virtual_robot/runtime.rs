@@ -208,10 +208,7 @@ impl VirtualRobot {
     /// when no pty or thread can be had.
     pub fn spawn(cfg: VirtualRobotConfig) -> Result<VirtualRobotHandle, VirtualRobotError> {
         cfg.validate()?;
-        let plant = Plant::new(&cfg.plant_config()).map_err(|e| ConfigError::Invalid {
-            field: format!("plant.{}", e.field),
-            message: e.to_string(),
-        })?;
+        let plant = Plant::new(&cfg.plant_config()).map_err(ConfigError::plant)?;
         let pty = Pty::open().map_err(io_err("opening a pty"))?;
         let reader = pty
             .try_clone_master()

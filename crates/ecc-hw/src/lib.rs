@@ -24,6 +24,7 @@ pub mod pty;
 pub mod robot;
 pub mod rt;
 pub mod runner;
+mod serde_exact;
 pub mod transport;
 pub mod virtual_robot;
 pub mod walker;

@@ -32,8 +32,10 @@ use crate::robot::{joint_torques, pose_from_joints, Leg, HIP, JOINTS, JOINT_NAME
 #[serde(deny_unknown_fields, default)]
 pub struct SafetyLimits {
     /// Per-motor torque limit, N·m (hip, ankle A, ankle B). Commands are clamped to it.
+    #[serde(deserialize_with = "crate::serde_exact::array")]
     pub torque_max: [f64; JOINTS],
     /// Per-joint position limit `|q| <=`, rad. Beyond it: fault.
+    #[serde(deserialize_with = "crate::serde_exact::array")]
     pub joint_max: [f64; JOINTS],
     /// `|theta1|` beyond which the machine is falling, rad.
     pub fall_theta: f64,
@@ -119,8 +121,10 @@ pub struct WalkerConfig {
     /// Switching angle `psi`, rad.
     pub psi: f64,
     /// VIM initial angles `[theta1, theta2]`, rad.
+    #[serde(deserialize_with = "crate::serde_exact::array")]
     pub theta0: [f64; 2],
     /// VIM initial velocities, rad/s.
+    #[serde(deserialize_with = "crate::serde_exact::array")]
     pub dtheta0: [f64; 2],
     /// The leg standing at the start.
     pub stance0: LegName,
@@ -409,6 +413,12 @@ impl Walker {
         let ankle = Pid::new(cfg.swing_ankle.gains("swing_ankle")?);
         let filter = VelocityFilter::new(cfg.filter_omega).map_err(p("filter_omega"))?;
         let s = &cfg.safety;
+        // Checked one by one under the configuration's names: `Limits` would report the
+        // stance-ankle and hip limits as its own u1_max and u2_max.
+        const TORQUE_MAX: [&str; JOINTS] = ["torque_max[0]", "torque_max[1]", "torque_max[2]"];
+        for (name, &t) in TORQUE_MAX.iter().zip(&s.torque_max) {
+            ecc_core::error::check_positive(name, t, "N*m").map_err(p("safety"))?;
+        }
         let limits = Limits::new(s.torque_max[1].min(s.torque_max[2]), s.torque_max[HIP], 1e-6)
             .map_err(p("safety"))?;
         for (i, &v) in s.joint_max.iter().enumerate() {

@@ -24,7 +24,9 @@
 //! | [`device`] | the SLCAN adapter and its bus of three motors: host bytes in, timed lines out |
 //! | [`dxl_device`] | with `bus = "dynamixel"`: three X-series servos on a DYNAMIXEL Protocol 2.0 bus instead |
 //! | [`clock`] | the plant on the wall clock |
+//! | [`outbox`] | the bounded queue of answers waiting for their due time |
 //! | [`config`] | [`VirtualRobotConfig`], from TOML, validated; model mismatch |
+//! | [`error`] | [`ConfigError`], the one error every section's check returns (a leaf: no module imports its container) |
 //! | [`faults`] | seeded fault injection (`[faults]`): dropped, corrupt, late replies, motor errors, stuck or jumping encoders, silent motors, a bus disconnect |
 //! | [`truth`] | [`Truth`], the ground-truth snapshot |
 //! | `runtime` | [`VirtualRobot::spawn`], the threads and the pty |
@@ -47,8 +49,10 @@ pub mod clock;
 pub mod config;
 pub mod device;
 pub mod dxl_device;
+pub mod error;
 pub mod faults;
 pub mod motor;
+pub mod outbox;
 pub mod plant;
 mod runtime;
 pub mod truth;
@@ -56,6 +60,7 @@ pub mod truth;
 pub use config::{ConfigError, VirtualBus, VirtualRobotConfig};
 pub use device::{Device, DeviceCounters};
 pub use faults::{Action, FaultInjector, FaultStats, FaultsConfig, Wire};
+pub use outbox::OutboxStats;
 pub use plant::{HeldTorques, JointLaw, Plant, PlantStats};
 pub use runtime::{VirtualRobot, VirtualRobotError, VirtualRobotHandle};
 pub use truth::{IoCounters, Truth};

@@ -66,6 +66,7 @@ fn check_poincare(c: &PoincareConfig) -> Result<()> {
 impl PyPoincareConfig {
     #[new]
     #[pyo3(signature = (sim = None, *, fd_step = 1e-6, tol = 1e-11, max_iter = IntArg::of(30)))]
+    #[pyo3(text_signature = "(sim=None, *, fd_step=1e-06, tol=1e-11, max_iter=30)")]
     fn new(sim: Option<PySimConfig>, fd_step: f64, tol: f64, max_iter: IntArg) -> Result<Self> {
         let max_iter = max_iter.to_u32("max_iter")?;
         let c = PoincareConfig {
@@ -129,6 +130,14 @@ pub(crate) fn scenario_config(sc: &Scenario) -> PoincareConfig {
 /// section point if no step completes).
 /// A warm-up reserves its memory up front; refuse what would not fit before starting it.
 fn check_warmup_memory(cfg: &PoincareConfig, n: u32) -> Result<()> {
+    if n > poincare::MAX_WARMUP_STEPS {
+        return Err(Error::Value(format!(
+            "`warmup` = {n} steps is more than {} (each step may take up to {} s of simulated \
+             time, and a run is at most 1e6 s)",
+            poincare::MAX_WARMUP_STEPS,
+            poincare::RETURN_TIME_LIMIT
+        )));
+    }
     crate::sim::check_record_memory(&SimConfig {
         duration: poincare::RETURN_TIME_LIMIT * f64::from(n),
         max_steps: Some(n),
@@ -281,7 +290,8 @@ impl PyFixedPoint {
     }
     /// `(walking, reason)` by the given bounds: the shortest step (m) and the slowest mean speed
     /// (m/s) that count as walking; `reason` is `None` when walking.
-    #[pyo3(signature = (*, min_step_length = GaitCriteria::MIN_STEP_LENGTH, min_speed = GaitCriteria::MIN_SPEED))]
+    // The defaults are `GaitCriteria::default()`'s, as literals so that the signature shows them.
+    #[pyo3(signature = (*, min_step_length = 0.01, min_speed = 0.01))]
     fn walking_verdict(&self, min_step_length: f64, min_speed: f64) -> Result<(bool, Option<String>)> {
         for (name, v) in [("min_step_length", min_step_length), ("min_speed", min_speed)] {
             if !(v.is_finite() && v >= 0.0) {
@@ -403,6 +413,7 @@ pub fn jacobian(
 /// Raises `PoincareError` when Newton does not converge or the walker does not return.
 #[pyfunction]
 #[pyo3(signature = (scenario_or_model, controller = None, guess = None, /, *, warmup = IntArg::of(10), config = None))]
+#[pyo3(text_signature = "(scenario_or_model, controller=None, guess=None, /, *, warmup=10, config=None)")]
 pub fn fixed_point(
     py: Python<'_>,
     scenario_or_model: &Bound<'_, PyAny>,
@@ -567,6 +578,7 @@ impl PySweep {
 /// `warmup` steps when that fails. Runs with the GIL released.
 #[pyfunction]
 #[pyo3(signature = (scenario, param, values, /, *, warmup = IntArg::of(10), config = None))]
+#[pyo3(text_signature = "(scenario, param, values, /, *, warmup=10, config=None)")]
 pub fn sweep(
     py: Python<'_>,
     scenario: &Bound<'_, PyAny>,

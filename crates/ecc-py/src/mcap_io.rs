@@ -25,11 +25,14 @@ use std::path::Path;
 
 /// Writes a run as an MCAP log that opens and animates in Foxglove (channels `/joint_state`,
 /// `/torque`, `/energy`, `/contact`, `/events`, `/steps`, `/outcome`, the stick figure
-/// `/walker` and `/tf` every `scene_every`-th sample; see `ecc_sim::log`). The file is written
-/// atomically (a temporary file renamed over `path`). `name` names the scenario in the
+/// `/walker` and `/tf` every `scene_every`-th sample; see `ecc_sim::log`). The path is checked
+/// first (a directory or a missing directory raises `IsADirectoryError` / `FileNotFoundError`);
+/// a new name or a regular file is written atomically (a temporary file renamed over `path`), a
+/// character device or FIFO written through, never replaced. `name` names the scenario in the
 /// metadata (default: the scenario's name); `params` adds key/value pairs to `ecc.params`.
 #[pyfunction]
 #[pyo3(signature = (path, result, *, name = None, params = None, scene_every = IntArg::of(10), compress = true))]
+#[pyo3(text_signature = "(path, result, *, name=None, params=None, scene_every=10, compress=True)")]
 pub fn write_mcap(
     path: &Bound<'_, PyAny>,
     result: &Bound<'_, PySimResult>,
@@ -113,6 +116,9 @@ fn log_meta(
 /// `path` is left as it was). Returns the run's `Outcome`.
 #[pyfunction]
 #[pyo3(signature = (scenario, path, /, *, config = None, duration = None, h = None, max_steps = None, record_every = None, name = None, params = None, scene_every = IntArg::of(10), compress = true))]
+#[pyo3(
+    text_signature = "(scenario, path, /, *, config=None, duration=None, h=None, max_steps=None, record_every=None, name=None, params=None, scene_every=10, compress=True)"
+)]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate_to_file(
     py: Python<'_>,

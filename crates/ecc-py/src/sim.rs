@@ -56,6 +56,9 @@ impl PySimConfig {
         hip_height_min = 0.5, fall_backward = true, lift_off = true, friction = None,
         impact_lift_off = true
     ))]
+    #[pyo3(
+        text_signature = "(*, h=0.001, duration=10.0, max_steps=None, record_every=1, event_tol=1e-13, max_events_per_step=8, hip_height_min=0.5, fall_backward=True, lift_off=True, friction=None, impact_lift_off=True)"
+    )]
     #[allow(clippy::too_many_arguments)]
     fn new(
         h: f64,
@@ -1169,6 +1172,7 @@ impl PySimResult {
 
     /// Writes the run as an MCAP log (see `write_mcap`).
     #[pyo3(signature = (path, *, name = None, params = None, scene_every = IntArg::of(10), compress = true))]
+    #[pyo3(text_signature = "($self, path, *, name=None, params=None, scene_every=10, compress=True)")]
     fn write_mcap(
         slf: &Bound<'_, Self>,
         path: &Bound<'_, PyAny>,

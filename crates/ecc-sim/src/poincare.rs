@@ -139,6 +139,11 @@ pub fn return_map_interruptible<C: Controller + Clone>(
     x: &SectionPoint,
     interrupted: &mut dyn FnMut() -> bool,
 ) -> Result<Return, MapError> {
+    // Once per map as well: one map is a step (~800 grid steps), fewer than the interval below,
+    // and Newton or a sweep evaluates thousands of them.
+    if interrupted() {
+        return Err(MapError::Interrupted);
+    }
     let x0 = state_from_section(model, x);
     let mut sim = Hybrid::new(*model, *cfg, ctrl.clone(), 0.0, x0).map_err(MapError::Param)?;
     let mut n: u64 = 0;
@@ -446,6 +451,11 @@ pub fn fixed_point_interruptible<C: Controller + Clone>(
 
 /// Time limit for one return of the map, s (a step of these walkers takes well under 2 s).
 pub const RETURN_TIME_LIMIT: f64 = 5.0;
+
+/// The most warm-up steps [`warmup`] takes: each may use up to [`RETURN_TIME_LIMIT`] of
+/// simulated time, and a run is at most 1e6 s (`SimConfig::validate`). Callers check the count
+/// by its own name, so that too many steps are not blamed on a `duration`.
+pub const MAX_WARMUP_STEPS: u32 = (1e6 / RETURN_TIME_LIMIT) as u32;
 
 /// A start for Newton: the post-impact section point after a warm-up walk.
 #[derive(Debug, Clone, Copy, PartialEq)]

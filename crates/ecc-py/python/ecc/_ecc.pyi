@@ -64,6 +64,7 @@ __all__ = [
     "return_map",
     "section_of",
     "simulate",
+    "simulate_to_file",
     "spectrum",
     "state_from_section",
     "status_text",

@@ -87,9 +87,7 @@ fn gait_criteria(a: &PoincareArgs) -> Result<GaitCriteria, CliError> {
     })
 }
 
-/// The most warm-up steps: each may take up to [`RETURN_TIME_LIMIT`] of simulated time, and a
-/// run is at most 1e6 s (`SimConfig::validate`).
-const MAX_WARMUP: u32 = (1e6 / RETURN_TIME_LIMIT) as u32;
+use ecc_sim::poincare::MAX_WARMUP_STEPS as MAX_WARMUP;
 
 /// Checks `--warmup` by its own name (its simulated time would otherwise be blamed on the
 /// scenario's `duration`).

@@ -1,6 +1,6 @@
-//! Why a virtual-robot configuration was refused. A leaf module: every part that checks its own
-//! section (the faults, the servos, the plant) names its errors here without importing the
-//! configuration that contains it.
+//! Why a virtual-robot configuration was refused, and why the robot could not start. A leaf
+//! module: every part that checks its own section (the faults, the servos, the plant) names its
+//! errors here without importing the configuration that contains it.
 
 use std::io;
 use std::path::PathBuf;
@@ -66,4 +66,22 @@ impl ConfigError {
             _ => None,
         }
     }
+}
+
+/// Why the robot could not start.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum VirtualRobotError {
+    /// The configuration was refused.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The pty or a thread could not be had.
+    #[error("virtual robot: {what}: {source}")]
+    Io {
+        /// What was being done.
+        what: &'static str,
+        /// The OS error.
+        #[source]
+        source: io::Error,
+    },
 }

@@ -61,6 +61,7 @@ pub use config::{ConfigError, VirtualBus, VirtualRobotConfig};
 pub use device::{Device, DeviceCounters};
 pub use faults::{Action, FaultInjector, FaultStats, FaultsConfig, Wire};
 pub use plant::{HeldTorques, JointLaw, Plant, PlantStats};
-pub use runtime::{VirtualRobot, VirtualRobotError, VirtualRobotHandle};
+pub use error::VirtualRobotError;
+pub use runtime::{VirtualRobot, VirtualRobotHandle};
 pub use outbox::OutboxStats;
 pub use truth::{IoCounters, Truth};

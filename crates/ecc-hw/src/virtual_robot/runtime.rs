@@ -36,7 +36,9 @@ use nix::sys::termios::{tcflush, FlushArg};
 use crate::pty::Pty;
 
 use super::clock::RealTimePlant;
-use super::config::{ConfigError, VirtualBus, VirtualRobotConfig};
+use super::config::{VirtualBus, VirtualRobotConfig};
+pub use super::error::VirtualRobotError;
+use super::error::ConfigError;
 use super::device::{Device, Output};
 use super::dxl_device::{DxlDevice, DxlOutput};
 use super::outbox::{Due, Outbox};
@@ -47,45 +49,6 @@ use super::truth::{IoCounters, Truth};
 const POLL_MS: u16 = 20;
 /// The plant thread's period.
 const PLANT_PERIOD: Duration = Duration::from_millis(1);
-
-/// Why the robot could not start.
-#[derive(Debug)]
-#[non_exhaustive]
-pub enum VirtualRobotError {
-    /// The configuration was refused.
-    Config(ConfigError),
-    /// The pty or a thread could not be had.
-    Io {
-        /// What was being done.
-        what: &'static str,
-        /// The OS error.
-        source: io::Error,
-    },
-}
-
-impl std::fmt::Display for VirtualRobotError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::Config(e) => e.fmt(f),
-            Self::Io { what, source } => write!(f, "virtual robot: {what}: {source}"),
-        }
-    }
-}
-
-impl std::error::Error for VirtualRobotError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            Self::Config(e) => Some(e),
-            Self::Io { source, .. } => Some(source),
-        }
-    }
-}
-
-impl From<ConfigError> for VirtualRobotError {
-    fn from(e: ConfigError) -> Self {
-        Self::Config(e)
-    }
-}
 
 fn io_err(what: &'static str) -> impl FnOnce(io::Error) -> VirtualRobotError {
     move |source| VirtualRobotError::Io { what, source }

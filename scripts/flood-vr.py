@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Floods the virtual robot's pty with valid traffic and reports its memory and Ctrl-C latency.
 
-    scripts/flood-vr.py [--bus slcan|dynamixel] [--mb 30] [--bin target/release/ecc-virtual-robot]
+    scripts/flood-vr.py [--bus slcan|dynamixel] [--mb 30] [--queue N] [--bin target/release/ecc-virtual-robot]
 
 SLCAN: the channel is opened (`O`), then `t00187FFF7FF0000007FF` lines (a valid MIT command to
 motor 1) are written as fast as the pty takes them. DYNAMIXEL: PING packets to servo 1. The
@@ -48,13 +48,16 @@ def main() -> int:
     ap.add_argument("--bus", choices=["slcan", "dynamixel"], default="slcan")
     ap.add_argument("--mb", type=float, default=30.0)
     ap.add_argument("--bin", default="target/release/ecc-virtual-robot")
+    ap.add_argument("--queue", type=int, help="the robot's output_queue (default: its own)")
     a = ap.parse_args()
     args = [a.bin, "--status-every", "0"]
     cfg = None
-    if a.bus == "dynamixel":
+    if a.bus == "dynamixel" or a.queue:
         cfg = f"/tmp/flood-vr-{os.getpid()}.toml"
         with open(cfg, "w") as f:
-            f.write('bus = "dynamixel"\n')
+            f.write(f'bus = "{a.bus}"\n')
+            if a.queue:
+                f.write(f"output_queue = {a.queue}\n")
         args += ["--config", cfg]
     p = subprocess.Popen(args, stdout=subprocess.PIPE, text=True)
     path = p.stdout.readline().strip()

@@ -134,10 +134,16 @@ fn run_config(name: &str, text: &str) -> (i32, String) {
 fn arrays_of_the_wrong_length_are_errors_naming_the_field() {
     for (text, line) in [
         ("[walker.safety]\ntorque_max = [4.0, 2.0, 2.0, \"junk\"]\n", 2),
-        ("duration = 5\n[walker.safety]\ntorque_max = [4.0, 2.0, 2.0, 5.0]\n", 3),
+        (
+            "duration = 5\n[walker.safety]\ntorque_max = [4.0, 2.0, 2.0, 5.0]\n",
+            3,
+        ),
         ("[walker.safety]\njoint_max = [1.2, 0.9]\n", 2),
         ("[walker]\ntheta0 = [-0.2, 0.2, \"x\", {a = 1}]\n", 2),
-        ("[virtual_robot.initial]\ntheta = [-0.2, 0.2, \"x\", {a = 1}]\n", 2),
+        (
+            "[virtual_robot.initial]\ntheta = [-0.2, 0.2, \"x\", {a = 1}]\n",
+            2,
+        ),
         ("\n[virtual_robot.motors]\nids = [1, 2, 3, 4]\n", 3),
     ] {
         let (code, err) = run_config("array", text);
@@ -145,7 +151,10 @@ fn arrays_of_the_wrong_length_are_errors_naming_the_field() {
         let key = text.lines().find(|l| l.contains(" = [")).unwrap();
         assert!(err.contains(key), "the key's line is shown: {text}: {err}");
         assert!(err.contains(&format!("line {line}")), "{text}: {err}");
-        assert!(err.contains("invalid length") || err.contains("invalid type"), "{text}: {err}");
+        assert!(
+            err.contains("invalid length") || err.contains("invalid type"),
+            "{text}: {err}"
+        );
         assert!(err.contains("no motor was enabled"), "{text}: {err}");
     }
 }
@@ -154,12 +163,19 @@ fn arrays_of_the_wrong_length_are_errors_naming_the_field() {
 /// controller's internal u1_max/u2_max (the hip, `torque_max[0]`, used to be "u2_max").
 #[test]
 fn torque_limit_errors_name_torque_max_i() {
-    for (limits, i) in [("[0.0, 2.0, 2.0]", 0), ("[4.0, -1.0, 2.0]", 1), ("[4.0, 2.0, 0.0]", 2)] {
+    for (limits, i) in [
+        ("[0.0, 2.0, 2.0]", 0),
+        ("[4.0, -1.0, 2.0]", 1),
+        ("[4.0, 2.0, 0.0]", 2),
+    ] {
         let text = format!("[walker.safety]\ntorque_max = {limits}\n");
         let (code, err) = run_config("torque", &text);
         assert_eq!(code, 2, "{text}: {err}");
         assert!(err.contains(&format!("torque_max[{i}]")), "{text}: {err}");
-        assert!(!err.contains("u1_max") && !err.contains("u2_max"), "{text}: {err}");
+        assert!(
+            !err.contains("u1_max") && !err.contains("u2_max"),
+            "{text}: {err}"
+        );
         assert!(err.contains("no motor was enabled"), "{text}: {err}");
     }
 }
@@ -169,8 +185,16 @@ fn torque_limit_errors_name_torque_max_i() {
 #[test]
 fn virtual_robot_key_errors_report_the_keys_line() {
     for (text, line, needle) in [
-        ("duration = 5\n\n[walker]\nlambda = 0.075\n\n[virtual_robot]\nslope = 0.0\nidz = 3\n", 8, "idz"),
-        ("[virtual_robot]\nmismatch = 0.1\n[virtual_robot.motors]\nreply_latency_us = \"fast\"\n", 4, "reply_latency_us"),
+        (
+            "duration = 5\n\n[walker]\nlambda = 0.075\n\n[virtual_robot]\nslope = 0.0\nidz = 3\n",
+            8,
+            "idz",
+        ),
+        (
+            "[virtual_robot]\nmismatch = 0.1\n[virtual_robot.motors]\nreply_latency_us = \"fast\"\n",
+            4,
+            "reply_latency_us",
+        ),
         ("[virtual_robot]\n\n\nbus = \"canbus\"\n", 4, "canbus"),
     ] {
         let (code, err) = run_config("vr-line", text);
@@ -182,7 +206,10 @@ fn virtual_robot_key_errors_report_the_keys_line() {
     // A value out of range is still named by its dotted key, before the robot starts.
     let (code, err) = run_config("vr-range", "[virtual_robot]\noutput_queue = 0\n");
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("output_queue") && err.contains("no motor was enabled"), "{err}");
+    assert!(
+        err.contains("output_queue") && err.contains("no motor was enabled"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -71,7 +71,10 @@ mod tests {
     fn extra_items_of_any_kind_are_refused_with_the_key_and_line() {
         // The defect this module exists for: serde's arrays drop the extra items silently.
         let junk = "x = 1\na = [4.0, 2.0, 2.0, \"junk\"]\n";
-        assert_eq!(toml::from_str::<Plain>(junk).map(|p| p.a).ok(), Some([4.0, 2.0, 2.0]));
+        assert_eq!(
+            toml::from_str::<Plain>(junk).map(|p| p.a).ok(),
+            Some([4.0, 2.0, 2.0])
+        );
         for text in [
             junk,
             "x = 1\na = [4.0, 2.0, 2.0, 5.0]\n",
@@ -94,6 +97,10 @@ mod tests {
             [1.0, 2.0, 3.0]
         );
         let e = toml::from_str::<Exact>(junk.trim_start_matches("x = 1\n")).unwrap_err();
-        assert!(e.to_string().contains("invalid length 4, expected an array of exactly 3 items"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("invalid length 4, expected an array of exactly 3 items"),
+            "{e}"
+        );
     }
 }

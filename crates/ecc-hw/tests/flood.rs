@@ -70,7 +70,10 @@ fn wait_truth(robot: &VirtualRobotHandle, done: impl Fn(&Truth) -> bool) -> Trut
 fn check_bounded(t: &Truth, n: u64, cap: usize) {
     assert_eq!(t.io.queue_capacity, cap as u64);
     assert_eq!(t.io.queue_peak, cap as u64, "the flood fills the queue: {t}");
-    assert!(t.device.replies >= n, "every request was answered into the queue: {t}");
+    assert!(
+        t.device.replies >= n,
+        "every request was answered into the queue: {t}"
+    );
     assert!(t.io.queue_dropped > 0, "what could not wait is counted: {t}");
     assert_eq!(t.io.errors, 0, "{t}");
 }

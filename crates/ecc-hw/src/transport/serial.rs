@@ -135,7 +135,12 @@ impl<P: Read + Write, const RX: usize, const TX: usize> SerialPort<P, RX, TX> {
                 }
                 Err(e) if would_block(&e) => return Ok(false),
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-                Err(e) => return Err(self.error(Cause::Io { op: IoOp::Read, source: e })),
+                Err(e) => {
+                    return Err(self.error(Cause::Io {
+                        op: IoOp::Read,
+                        source: e,
+                    }))
+                }
             }
         }
     }
@@ -183,7 +188,10 @@ impl<P: Read + Write, const RX: usize, const TX: usize> SerialPort<P, RX, TX> {
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
                 Err(e) => {
                     self.discard_output();
-                    return Err(self.error(Cause::Io { op: IoOp::Write, source: e }));
+                    return Err(self.error(Cause::Io {
+                        op: IoOp::Write,
+                        source: e,
+                    }));
                 }
             }
         }
@@ -212,7 +220,11 @@ mod tests {
     impl Read for Stream {
         fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
             if self.input.is_empty() {
-                return if self.eof { Ok(0) } else { Err(io::ErrorKind::TimedOut.into()) };
+                return if self.eof {
+                    Ok(0)
+                } else {
+                    Err(io::ErrorKind::TimedOut.into())
+                };
             }
             let n = self.chunk.min(buf.len()).min(self.input.len());
             buf[..n].copy_from_slice(&self.input[..n]);
@@ -228,7 +240,11 @@ mod tests {
             }
             let n = self.budget.min(buf.len());
             if n == 0 {
-                return if self.eof { Ok(0) } else { Err(io::ErrorKind::WouldBlock.into()) };
+                return if self.eof {
+                    Ok(0)
+                } else {
+                    Err(io::ErrorKind::WouldBlock.into())
+                };
             }
             self.budget -= n;
             self.output.extend_from_slice(&buf[..n]);
@@ -270,7 +286,10 @@ mod tests {
         p.get_mut().eof = true;
         let e = p.fill().unwrap_err();
         assert_eq!(e.kind(), ErrorKind::Disconnected);
-        assert_eq!(e.to_string(), "serial port /dev/x: end of stream (the adapter is gone)");
+        assert_eq!(
+            e.to_string(),
+            "serial port /dev/x: end of stream (the adapter is gone)"
+        );
     }
 
     #[test]
@@ -283,7 +302,11 @@ mod tests {
         assert!(!p.write_pending().unwrap(), "the port took 5 of 8");
         assert!(p.has_pending_output());
         assert_eq!(p.queue(put(b"ijklmnop")), Ok(8), "appended behind the rest");
-        assert_eq!(p.queue(put(b"q")), Err(()), "a full buffer refuses, queues nothing");
+        assert_eq!(
+            p.queue(put(b"q")),
+            Err(()),
+            "a full buffer refuses, queues nothing"
+        );
         p.get_mut().budget = 100;
         assert!(p.write_pending().unwrap());
         assert_eq!(p.get_ref().output, b"abcdefghijklmnop");
@@ -301,7 +324,10 @@ mod tests {
         p.queue(put(b"abc")).unwrap();
         let e = p.write_pending().unwrap_err();
         assert_eq!(e.kind(), ErrorKind::Disconnected);
-        assert!(e.to_string().starts_with("serial port /dev/x: write failed: "), "{e}");
+        assert!(
+            e.to_string().starts_with("serial port /dev/x: write failed: "),
+            "{e}"
+        );
         assert!(!p.has_pending_output());
         let mut p = port(Stream {
             eof: true,

@@ -399,11 +399,11 @@ impl<P: Read + Write> embedded_can::nb::Can for SlcanBus<P> {
 mod tests {
     use super::*;
     use crate::motor::ErrorKind;
-    use std::io;
     use crate::protocol::slcan::BELL;
     use embedded_can::nb::Can;
     use embedded_can::{Frame, StandardId};
     use std::collections::VecDeque;
+    use std::io;
 
     /// A stream scripted by the test: `input` chunks are handed out one per `read` (an empty
     /// chunk reads as WouldBlock); `write` takes at most `write_budget` bytes in all, then

@@ -505,7 +505,10 @@ impl VirtualRobotConfig {
         if !(1..=MAX_OUTPUT_QUEUE).contains(&self.output_queue) {
             return Err(ConfigError::invalid(
                 "output_queue",
-                format!("{} answers must lie in [1, {MAX_OUTPUT_QUEUE}]", self.output_queue),
+                format!(
+                    "{} answers must lie in [1, {MAX_OUTPUT_QUEUE}]",
+                    self.output_queue
+                ),
             ));
         }
 
@@ -702,7 +705,10 @@ mod tests {
             assert!(e.to_string().contains(field));
         }
         let e = VirtualRobotConfig::from_toml_str("[motors]\nidz = [1, 2, 3]").unwrap_err();
-        assert!(matches!(&e, ConfigError::Parse(m) if m.to_string().contains("idz")), "{e}");
+        assert!(
+            matches!(&e, ConfigError::Parse(m) if m.to_string().contains("idz")),
+            "{e}"
+        );
         let e = VirtualRobotConfig::from_toml_str("[initial]\nstance = \"C\"").unwrap_err();
         assert!(matches!(e, ConfigError::Parse(_)));
         let e = VirtualRobotConfig::from_file(Path::new("/nonexistent/vr.toml")).unwrap_err();

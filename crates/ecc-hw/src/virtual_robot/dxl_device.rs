@@ -52,8 +52,8 @@ use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use crate::protocol::dynamixel::{
-    inst, wire_time, ErrorNumber, Instruction, PacketParser, ParseError, Status, StatusError, BROADCAST_ID, MAX_ID,
-    STATUS_OVERHEAD,
+    inst, wire_time, ErrorNumber, Instruction, PacketParser, ParseError, Status, StatusError, BROADCAST_ID,
+    MAX_ID, STATUS_OVERHEAD,
 };
 use crate::robot::JOINTS;
 

@@ -59,9 +59,9 @@ pub mod truth;
 
 pub use config::{ConfigError, VirtualBus, VirtualRobotConfig};
 pub use device::{Device, DeviceCounters};
-pub use faults::{Action, FaultInjector, FaultStats, FaultsConfig, Wire};
-pub use plant::{HeldTorques, JointLaw, Plant, PlantStats};
 pub use error::VirtualRobotError;
-pub use runtime::{VirtualRobot, VirtualRobotHandle};
+pub use faults::{Action, FaultInjector, FaultStats, FaultsConfig, Wire};
 pub use outbox::OutboxStats;
+pub use plant::{HeldTorques, JointLaw, Plant, PlantStats};
+pub use runtime::{VirtualRobot, VirtualRobotHandle};
 pub use truth::{IoCounters, Truth};

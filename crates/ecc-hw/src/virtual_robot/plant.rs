@@ -62,7 +62,6 @@ use ecc_sim::{Advance, EventKind, FallConfig, Hybrid, Outcome, SimConfig};
 
 use crate::robot::{self, Leg, ANKLE_A, ANKLE_B, HIP, JOINTS};
 
-
 /// A motor's torque law in joint coordinates ([`robot`]'s `q`, `dq`):
 /// `tau = clamp(c - kp q - kd dq, -limit, limit)`.
 ///

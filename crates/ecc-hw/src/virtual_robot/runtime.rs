@@ -37,10 +37,10 @@ use crate::pty::Pty;
 
 use super::clock::RealTimePlant;
 use super::config::{VirtualBus, VirtualRobotConfig};
-pub use super::error::VirtualRobotError;
-use super::error::ConfigError;
 use super::device::{Device, Output};
 use super::dxl_device::{DxlDevice, DxlOutput};
+use super::error::ConfigError;
+pub use super::error::VirtualRobotError;
 use super::outbox::{Due, Outbox};
 use super::plant::Plant;
 use super::truth::{IoCounters, Truth};

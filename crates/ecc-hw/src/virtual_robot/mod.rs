@@ -59,8 +59,9 @@ pub mod truth;
 
 pub use config::{ConfigError, VirtualBus, VirtualRobotConfig};
 pub use device::{Device, DeviceCounters};
+pub use error::VirtualRobotError;
 pub use faults::{Action, FaultInjector, FaultStats, FaultsConfig, Wire};
 pub use outbox::OutboxStats;
 pub use plant::{HeldTorques, JointLaw, Plant, PlantStats};
-pub use runtime::{VirtualRobot, VirtualRobotError, VirtualRobotHandle};
+pub use runtime::{VirtualRobot, VirtualRobotHandle};
 pub use truth::{IoCounters, Truth};

@@ -1,0 +1,148 @@
+//! `ecc-controller`: the paper's experiment as a program (the project's main job).
+//!
+//! With no arguments it walks the in-process virtual robot (10 % model mismatch) for 20 s, prints
+//! a summary and writes `ecc-controller.mcap` in the current directory. With hardware:
+//! `--port /dev/ttyACM0` (an SLCAN adapter), `--bus dynamixel --port /dev/ttyUSB0 --baud 4000000`
+//! (X-series servos in current mode) or `--can can0` (SocketCAN, feature `socketcan`), motor ids
+//! and ranges from `--config file.toml`.
+//!
+//! Configuration (TOML; every key optional, unknown keys are errors):
+//!
+//! ```toml
+//! duration = 20.0              # s
+//! log = "walk.mcap"            # default: ecc-controller.mcap in the current directory
+//!
+//! [bus]
+//! kind = "slcan"               # "virtual" (default), "slcan", "socketcan" or "dynamixel"
+//! port = "/dev/ttyACM0"        # slcan
+//! serial_baud = 115200         # slcan (USB CDC adapters ignore it)
+//! bitrate = 1000000            # CAN bit rate, bit/s
+//! interface = "can0"           # socketcan
+//! host_id = 0                  # the CAN id the motors reply on
+//! baud = 4000000               # dynamixel bus baud
+//! return_delay_us = 0          # dynamixel Return Delay Time written at enable
+//!
+//! [[motors]]                   # one per joint: hip, ankle_a, ankle_b (robot.rs conventions)
+//! joint = "hip"
+//! id = 1
+//! preset = "ak80_6"            # mini_cheetah (default), ak10_9, ak60_6, ak70_10, ak80_6, ak80_9, ak80_64
+//! direction = -1               # motor sense relative to the joint
+//! offset = 0.0                 # joint angle at the motor's zero, rad
+//! # p_max, v_max, t_max, kp_max, kd_max override the preset's ranges (MIT motors);
+//! # model = "xm430_w350" | "xm430_w210" and torque_constant (N·m/A) for DYNAMIXEL servos
+//!
+//! [walker]                     # gains, VIM, heel-strike detection (walker::WalkerConfig)
+//! lambda = 0.075
+//! [walker.safety]
+//! torque_max = [4.0, 2.0, 2.0]
+//!
+//! [realtime]                   # the loop thread only; on by default, `--no-rt` = enabled = false
+//! enabled = true
+//! fifo_priority = 80           # SCHED_FIFO when permitted (a refusal is one warning)
+//! mlockall = true
+//! cpu = 1                      # default: any
+//!
+//! [virtual_robot]              # only for kind = "virtual" (virtual_robot::VirtualRobotConfig)
+//! mismatch = 0.10              # default here 0.10 (the robot's own default is 0)
+//! bus = "slcan"                # or "dynamixel": the same plant behind three X-series servos
+//! fifo_priority = 90           # its threads: above the loop's when permitted (0: SCHED_OTHER)
+//! [virtual_robot.faults]       # seeded fault injection (virtual_robot::faults)
+//! ```
+//!
+//! Exit status: 0 after a normal stop (duration, Ctrl-C), 1 after a safety or bus stop, 2 for a
+//! bad configuration or a device that cannot be opened — in which case no motor was enabled.
+
+mod cli;
+mod config;
+mod error;
+mod summary;
+mod wiring;
+
+use std::io::Write as _;
+use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use clap::Parser;
+
+use crate::hwlog::{report_json, LogStats};
+use crate::runner::LoopReport;
+use crate::virtual_robot::Truth;
+
+pub use cli::Cli;
+pub use config::{
+    AppConfig, BusConfig, BusKind, BusPlan, MotorEntry, Plan, RealtimeConfig, VirtualDrivers,
+    DEFAULT_MISMATCH,
+};
+pub use error::SetupError;
+pub use summary::summary;
+
+/// Everything a finished run produced.
+pub struct Outcome {
+    /// The loop's report.
+    pub report: LoopReport,
+    /// The log, if one was written (or its error).
+    pub log: Option<Result<LogStats, String>>,
+    /// The virtual robot's ground truth at the end, when it was the robot.
+    pub truth: Option<Truth>,
+    /// The virtual robot's threads were refused their real-time priority (it can then be
+    /// starved like the loop; the message says so).
+    pub robot_rt_warning: Option<String>,
+}
+
+/// Runs the controller as configured, until the duration, Ctrl-C (`stop`) or a fault.
+///
+/// # Errors
+/// [`SetupError`] for a bad configuration or a device that cannot be opened; no motor has been
+/// enabled then.
+pub fn execute(cfg: &AppConfig, stop: Arc<AtomicBool>) -> Result<Outcome, SetupError> {
+    wiring::run(cfg.plan()?, &stop)
+}
+
+/// `ecc-controller`'s `main`.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let mut cfg = match &cli.config {
+        Some(p) => match AppConfig::load(p) {
+            Ok(c) => c,
+            Err(e) => {
+                eprintln!("ecc-controller: {e}");
+                eprintln!("ecc-controller: no motor was enabled");
+                return ExitCode::from(2);
+            }
+        },
+        None => AppConfig::default(),
+    };
+    cfg.apply(&cli);
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        if let Err(e) = signal_hook::flag::register(sig, Arc::clone(&stop)) {
+            eprintln!("ecc-controller: cannot install the Ctrl-C handler ({e}); refusing to drive motors");
+            return ExitCode::from(2);
+        }
+    }
+    let out = match execute(&cfg, stop) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("ecc-controller: {e}");
+            eprintln!("ecc-controller: no motor was enabled");
+            return ExitCode::from(2);
+        }
+    };
+    if cli.json {
+        let dropped = match &out.log {
+            Some(Ok(l)) => l.dropped,
+            _ => 0,
+        };
+        println!("{}", report_json(&out.report, dropped));
+    } else {
+        print!("{}", summary(&out));
+    }
+    let _ = std::io::stdout().flush();
+    // A log that could not be written is a failure too.
+    if out.report.stop.is_normal() && out.report.disable_error.is_none() && !matches!(out.log, Some(Err(_))) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    }
+}

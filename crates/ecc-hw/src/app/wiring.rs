@@ -1,0 +1,188 @@
+//! A checked [`Plan`] put to work: the bus it names opened, the log started, the walker driven
+//! over the bus until the duration, Ctrl-C or a fault, and everything closed again.
+
+use std::sync::atomic::AtomicBool;
+
+use ecc_sim::log::LogMeta;
+
+use crate::driver::dynamixel::DynamixelActuators;
+use crate::driver::mit::MitActuators;
+use crate::hwlog::LogThread;
+use crate::runner::run_with_link;
+use crate::transport::slcan::SlcanBus;
+use crate::virtual_robot::VirtualRobot;
+
+use super::config::{BusPlan, Plan, VirtualDrivers};
+use super::error::SetupError;
+use super::Outcome;
+
+/// Runs a plan.
+///
+/// # Errors
+/// A device that cannot be opened; no motor has been enabled then.
+pub(super) fn run(plan: Plan, stop: &AtomicBool) -> Result<Outcome, SetupError> {
+    let Plan {
+        mut walker,
+        model,
+        loop_options,
+        log,
+        bus,
+        walker_config,
+        duration,
+    } = plan;
+    let w = &walker_config;
+    let meta = |bus: &str| {
+        LogMeta::new("fig8", "VIM model following of ECC with ZMP (Eqs. 16-25, 29-30)")
+            .with_param("bus", bus)
+            .with_param("lambda", w.lambda)
+            .with_param("u_plus", w.u_plus)
+            .with_param("u_minus", w.u_minus)
+            .with_param("psi", w.psi)
+            .with_param("duration", duration)
+    };
+    let mut drive = |act: Driver, bus: String| -> Result<Outcome, SetupError> {
+        let meta = meta(&bus);
+        let log = match &log {
+            Some(path) => Some(LogThread::spawn(path, meta, model)?),
+            None => None,
+        };
+        let mut send = |r: &_| {
+            if let Some(l) = &log {
+                l.send(r);
+            }
+        };
+        let report = match act {
+            Driver::Slcan(mut a) => run_with_link(
+                &mut a,
+                &mut walker,
+                &loop_options,
+                stop,
+                &mut send,
+                &mut slcan_corrupt,
+            ),
+            Driver::Dynamixel(mut a) => run_with_link(
+                &mut a,
+                &mut walker,
+                &loop_options,
+                stop,
+                &mut send,
+                &mut dxl_corrupt,
+            ),
+            #[cfg(feature = "socketcan")]
+            Driver::Socketcan(mut a) => run_with_link(
+                &mut a,
+                &mut walker,
+                &loop_options,
+                stop,
+                &mut send,
+                &mut |a: &MitActuators<_>| a.stats().malformed,
+            ),
+        };
+        let log = log.map(|l| l.finish(&report).map_err(|e| e.to_string()));
+        Ok(Outcome {
+            report,
+            log,
+            truth: None,
+            robot_rt_warning: None,
+        })
+    };
+
+    match bus {
+        BusPlan::Virtual { robot, drivers } => {
+            let robot = VirtualRobot::spawn(*robot)?;
+            let robot_rt_warning = robot.realtime().err();
+            if let Some(w) = &robot_rt_warning {
+                eprintln!("ecc-controller: warning: virtual robot: {w}");
+            }
+            let path = robot.path().to_string_lossy().into_owned();
+            let out = match drivers {
+                VirtualDrivers::Mit {
+                    serial_baud,
+                    bitrate,
+                    mit,
+                } => open_slcan(&path, serial_baud, bitrate, mit)
+                    .and_then(|a| drive(a, format!("virtual robot (SLCAN + MIT motors) on {path}"))),
+                VirtualDrivers::Dynamixel { baud, servos } => open_dynamixel(&path, baud, servos)
+                    .and_then(|a| drive(a, format!("virtual robot (DYNAMIXEL) on {path}"))),
+            };
+            // The robot stops (and its threads join) whether or not the run could start.
+            let truth = robot.stop();
+            let mut out = out?;
+            out.truth = Some(truth);
+            out.robot_rt_warning = robot_rt_warning;
+            Ok(out)
+        }
+        BusPlan::Slcan {
+            port,
+            serial_baud,
+            bitrate,
+            mit,
+        } => {
+            let act = open_slcan(&port, serial_baud, bitrate, mit)?;
+            drive(act, format!("SLCAN on {port}"))
+        }
+        BusPlan::Dynamixel { port, baud, servos } => {
+            let act = open_dynamixel(&port, baud, servos)?;
+            drive(act, format!("DYNAMIXEL on {port} at {baud} baud"))
+        }
+        BusPlan::Socketcan { interface, mit } => {
+            let act = open_socketcan(&interface, mit)?;
+            drive(act, format!("SocketCAN on {interface}"))
+        }
+    }
+}
+
+/// The opened drivers, one per bus (the loop is generic over [`crate::motor::Actuators`]; this keeps one
+/// `drive` for all of them).
+#[allow(clippy::large_enum_variant)] // made and moved once per run; a box would add an indirection to every bus call of the loop
+enum Driver {
+    Slcan(MitActuators<SlcanBus<serialport::TTYPort>>),
+    Dynamixel(DynamixelActuators<serialport::TTYPort>),
+    #[cfg(feature = "socketcan")]
+    Socketcan(MitActuators<crate::transport::socketcan::SocketCanBus>),
+}
+
+fn open_slcan(
+    port: &str,
+    serial_baud: u32,
+    bitrate: crate::protocol::slcan::Bitrate,
+    mit: crate::driver::mit::MitConfig,
+) -> Result<Driver, SetupError> {
+    let bus = SlcanBus::open(port, serial_baud, bitrate)?;
+    Ok(Driver::Slcan(MitActuators::new(bus, mit)?))
+}
+
+fn open_dynamixel(
+    port: &str,
+    baud: u32,
+    servos: crate::driver::dynamixel::DynamixelConfig,
+) -> Result<Driver, SetupError> {
+    let act = DynamixelActuators::open(port, baud, servos)?;
+    for w in act.warnings() {
+        eprintln!("ecc-controller: warning: {w}");
+    }
+    Ok(Driver::Dynamixel(act))
+}
+
+#[cfg(feature = "socketcan")]
+fn open_socketcan(interface: &str, mit: crate::driver::mit::MitConfig) -> Result<Driver, SetupError> {
+    let bus = crate::transport::socketcan::SocketCanBus::open(interface)?;
+    Ok(Driver::Socketcan(MitActuators::new(bus, mit)?))
+}
+
+#[cfg(not(feature = "socketcan"))]
+fn open_socketcan(_: &str, _: crate::driver::mit::MitConfig) -> Result<Driver, SetupError> {
+    // `AppConfig::plan` refuses a SocketCAN bus in a build without it.
+    unreachable!("a SocketCAN plan in a build without SocketCAN support")
+}
+
+/// Frames the MIT driver over SLCAN could not use: malformed payloads and unparsable lines.
+fn slcan_corrupt<P: std::io::Read + std::io::Write>(a: &MitActuators<SlcanBus<P>>) -> u64 {
+    a.stats().malformed + a.bus().stats().parse_errors
+}
+
+/// Status packets the DYNAMIXEL driver rejected.
+fn dxl_corrupt<P: std::io::Read + std::io::Write>(a: &DynamixelActuators<P>) -> u64 {
+    let s = a.stats();
+    s.crc_errors + s.bad_lengths + s.resyncs
+}

@@ -71,9 +71,18 @@ fn a_character_device_as_the_log_is_written_through() {
         println!("skipped: mknod needs root");
         return;
     }
-    let out = controller().args(["--duration", "1", "--log"]).arg(&dev).output().unwrap();
+    let out = controller()
+        .args(["--duration", "1", "--log"])
+        .arg(&dev)
+        .output()
+        .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(out.status.code(), Some(0), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(!text.contains("FAILED"), "{text}");
     assert!(is_char_device(&dev), "the device was replaced");
     assert_eq!(names(&dir), vec!["null"]);
@@ -88,8 +97,17 @@ fn a_fifo_as_the_log_gets_a_complete_log() {
         let fifo = fifo.clone();
         std::thread::spawn(move || std::fs::read(fifo).unwrap())
     };
-    let out = controller().args(["--duration", "1", "--log"]).arg(&fifo).output().unwrap();
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = controller()
+        .args(["--duration", "1", "--log"])
+        .arg(&fifo)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let bytes = reader.join().unwrap();
     let copy = dir.join("copy.mcap");
     std::fs::write(&copy, bytes).unwrap();
@@ -111,9 +129,19 @@ fn signals_end_the_walk_with_a_complete_log_and_no_litter() {
             .spawn()
             .unwrap();
         std::thread::sleep(Duration::from_millis(2000));
-        assert!(Command::new("kill").arg(format!("-{sig}")).arg(child.id().to_string()).status().unwrap().success());
+        assert!(Command::new("kill")
+            .arg(format!("-{sig}"))
+            .arg(child.id().to_string())
+            .status()
+            .unwrap()
+            .success());
         let out = child.wait_with_output().unwrap();
-        assert_eq!(out.status.code(), Some(0), "SIG{sig}: {}", String::from_utf8_lossy(&out.stderr));
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "SIG{sig}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         assert_eq!(names(&dir), vec!["walk.mcap"], "SIG{sig}: no temporary file");
         assert!(message_count(&log) > 500, "SIG{sig}");
     }

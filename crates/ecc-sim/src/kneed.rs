@@ -1702,11 +1702,16 @@ pub fn write_fixed_point_report(w: &mut impl Write, sc: &KneedScenario, fp: &Fix
             e.norm()
         )?;
     }
+    let gait = crate::poincare::GaitCriteria::default();
     writeln!(
         w,
-        "verdict: {} (spectral radius {:.4})",
+        "verdict: {} (spectral radius {:.4}), {}",
         if fp.is_stable() { "stable" } else { "unstable" },
-        fp.spectral_radius()
+        fp.spectral_radius(),
+        match fp.walking(&gait) {
+            Ok(()) => "a walking gait".to_owned(),
+            Err(why) => format!("but NOT a walking gait: {why}: a degenerate fixed point"),
+        }
     )
 }
 

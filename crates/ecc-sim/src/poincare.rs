@@ -282,13 +282,14 @@ impl FixedPoint {
     /// # Errors
     /// The reason, e.g. "step length 8.4e-5 m is below 0.01 m".
     pub fn walking(&self, c: &GaitCriteria) -> Result<(), String> {
-        if !(self.length >= c.min_step_length) {
+        // A NaN length or speed is not walking either.
+        if self.length.is_nan() || self.length < c.min_step_length {
             return Err(format!(
                 "step length {:.3e} m is below {} m",
                 self.length, c.min_step_length
             ));
         }
-        if !(self.speed >= c.min_speed) {
+        if self.speed.is_nan() || self.speed < c.min_speed {
             return Err(format!(
                 "mean speed {:.3e} m/s is below {} m/s",
                 self.speed, c.min_speed

@@ -3,6 +3,9 @@
 //! front), an interrupted run leaves no temporary file and says what was kept, the streamed log is
 //! the log of the finished run, and random options and scenario files never panic or hang.
 
+// `is_multiple_of` needs Rust 1.87; the workspace supports 1.85.
+#![allow(clippy::manual_is_multiple_of)]
+
 use ecc_sim::log::{LogMeta, LogObserver, LogOptions, McapLogger};
 use ecc_sim::run::run_observed;
 use ecc_sim::scenario::Scenario;

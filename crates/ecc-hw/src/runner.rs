@@ -1,13 +1,18 @@
 //! The 1 ms loop: read → update → write on absolute deadlines, over any [`Actuators`].
 //!
 //! [`run`] owns the sequence a real machine needs:
+//! 0. the real-time requests of [`LoopOptions::rt`] for the calling thread (SCHED_FIFO 80 and
+//!    mlockall by default; each refusal is told to [`LoopOptions::warn`] once and reported);
 //! 1. `enable()` the motors (on failure: `disable()` everything, nothing ran);
 //! 2. every tick: [`Ticker::wait`], `read()` what arrived, [`Walker::tick`] with the measured
-//!    period, `command_torque()`, hand a [`TickRecord`] to the sink (the log thread);
+//!    period and the replies' age ([`reply_age`]), `command_torque()`, hand a [`TickRecord`] to
+//!    the sink (the log thread);
 //! 3. stop on the duration, a stop request (Ctrl-C), a walker [`Fault`], or a bus failure
 //!    (a disconnect at once, other bus errors after `max_bus_errors` in a row — single lost
 //!    frames are the watchdog's business);
-//! 4. the safe stop: zero torque to every motor, then `disable()`, whatever stopped the loop.
+//! 4. the safe stop: zero torque to every motor, then `disable()`, whatever stopped the loop;
+//!    after a motor fault the motor is asked what it was ([`Actuators::fault_detail`]), and the
+//!    thread returns to SCHED_OTHER.
 //!
 //! Nothing in the tick allocates; the sink must not block (the log thread's channel is bounded
 //! and `try_send`s, counting what it drops).
@@ -404,6 +409,8 @@ pub fn run_with_link<A: Actuators>(
         } else {
             reply_age(t0, t_written, dt)
         };
+        // The watchdog's clock: deadlines, not wake-ups (SafetyLimits::watchdog_ms).
+        walker.set_deadline_period((1 + tick.skipped) as f64 * period_s);
         let out = walker.tick(&readings, fresh, dt, age);
         let write = act.command_torque(&out.torques);
         let t1 = now_ns();

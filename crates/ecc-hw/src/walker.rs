@@ -40,10 +40,13 @@ pub struct SafetyLimits {
     /// Inter-leg angle `|theta1 - theta2|` beyond which the machine is falling (splits), rad.
     pub fall_split: f64,
     /// How long a joint may go without a fresh reading, ms of loop time (the last good one is
-    /// held meanwhile). Ticks are samples, so the silence is judged to the nearest tick: the stop
-    /// comes at the first tick that ends more than half its period after `watchdog_ms` of
-    /// silence — at 1 ms and 25 ms, the 26th silent tick. The stop says whether the joint was
-    /// silent or the loop itself was late ([`Fault::Watchdog`]).
+    /// held meanwhile). The loop's time is counted on its deadline grid when the loop tells it
+    /// ([`Walker::set_deadline_period`]; the measured periods otherwise), so wake-up jitter
+    /// cannot move the stop by a tick, while a late loop counts every deadline it missed. Ticks
+    /// are samples, so the silence is judged to the nearest tick: the stop comes at the first
+    /// tick that ends more than half its period after `watchdog_ms` of silence — at 1 ms and
+    /// 25 ms, the 26th silent tick. The stop says whether the joint was silent or the loop itself
+    /// was late ([`Fault::Watchdog`]).
     pub watchdog_ms: f64,
     /// The key of the tick-counting watchdog of earlier versions. It is refused (by
     /// [`Walker::new`], naming `watchdog_ms`) rather than converted: a count of ticks meant a
@@ -429,6 +432,8 @@ pub struct Walker {
     /// Loop time since each joint's last fresh reading, s, and the longest period meanwhile.
     silent: [f64; JOINTS],
     longest_dt: [f64; JOINTS],
+    /// The next tick's distance from the previous one on the loop's deadline grid, s.
+    deadline_dt: Option<f64>,
     /// The reading each joint's stuck check compares with (the last one that moved).
     anchor: [f64; JOINTS],
     /// How far the reference moved each joint since its anchor, rad.
@@ -498,6 +503,7 @@ impl Walker {
             stale: [0; JOINTS],
             silent: [0.0; JOINTS],
             longest_dt: [0.0; JOINTS],
+            deadline_dt: None,
             anchor: [0.0; JOINTS],
             travel: [0.0; JOINTS],
             ankle,
@@ -538,6 +544,13 @@ impl Walker {
         self.stance
     }
 
+    /// Tells the next [`Self::tick`] how far its deadline is from the previous tick's (the
+    /// period times one plus the deadlines skipped), s: the clock of the watchdog
+    /// ([`SafetyLimits::watchdog_ms`]). Without it the watchdog counts the measured period.
+    pub fn set_deadline_period(&mut self, dt: f64) {
+        self.deadline_dt = (dt.is_finite() && dt > 0.0).then_some(dt);
+    }
+
     /// One sample: the newest readings (with which are fresh), the period since the previous
     /// tick and the age of the fresh readings, s. See the module docs.
     ///
@@ -553,7 +566,8 @@ impl Walker {
         let dt = if dt.is_finite() && dt > 0.0 { dt } else { 1e-3 };
         let age = if age.is_finite() { age.clamp(0.0, dt) } else { 0.0 };
         self.t += dt;
-        let fault = self.check_readings(readings, fresh, self.t - age, dt);
+        let grid_dt = self.deadline_dt.take().unwrap_or(dt);
+        let fault = self.check_readings(readings, fresh, self.t - age, grid_dt);
         let phi = self.follow.model().params().phi;
         let pose = pose_from_joints(&self.predicted(), self.stance, phi);
         let mut x = CompassState {
@@ -701,7 +715,7 @@ impl Walker {
         r: &[JointReading; JOINTS],
         fresh: Fresh,
         t_sample: f64,
-        dt: f64,
+        grid_dt: f64,
     ) -> Option<Fault> {
         let mut fault = None;
         #[allow(clippy::needless_range_loop)] // i indexes five per-joint arrays at once
@@ -741,10 +755,10 @@ impl Walker {
                 self.t_sample[i] = t_sample;
             } else {
                 self.stale[i] += 1;
-                self.silent[i] += dt;
-                self.longest_dt[i] = self.longest_dt[i].max(dt);
+                self.silent[i] += grid_dt;
+                self.longest_dt[i] = self.longest_dt[i].max(grid_dt);
                 // To the nearest tick (SafetyLimits::watchdog_ms).
-                if self.silent[i] - 0.5 * dt > self.cfg.safety.watchdog_ms * 1e-3 {
+                if self.silent[i] - 0.5 * grid_dt > self.cfg.safety.watchdog_ms * 1e-3 {
                     fault = fault.or(Some(Fault::Watchdog {
                         joint: i,
                         ticks: self.stale[i],

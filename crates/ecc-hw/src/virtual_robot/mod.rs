@@ -42,6 +42,28 @@
 //!   the next substep boundary.
 //! - After a fall the plant freezes at the fall; the motors still answer.
 //! - Closing and reopening the port does not disturb the robot.
+//!
+//! # Real time, and the clock rule
+//!
+//! The robot stands in for hardware, and hardware is never late: its threads (plant, device,
+//! writer) ask for SCHED_FIFO at `fifo_priority` (default 90, above the controller loop's 80;
+//! `0` keeps them on SCHED_OTHER). In `ecc-controller` a loop priority at or above the robot's
+//! raises the robot's to one more; a refusal is a warning ([`VirtualRobotHandle::realtime`]), and
+//! the robot then runs on SCHED_OTHER, where a busy machine can starve it like any program.
+//!
+//! **What the plant does when it is itself late.** The plant's time is the wall clock since the
+//! release; it is never integrated ahead of it, and nothing it reports is older than one substep.
+//! Every access — a command arriving, a reply being built, the plant thread's 1 ms tick — first
+//! brings it up to the wall clock ([`clock::RealTimePlant::catch_up`]) in whole substeps with
+//! the torques that were held meanwhile, exactly what a real machine does between two commands.
+//! So a starved plant thread changes nothing the controller can see: the next access integrates
+//! the missed interval, and its reply reports the state *now*. A backlog beyond
+//! [`clock::MAX_BACKLOG`] (50 ms: the process was stopped, a debugger, a starved robot without
+//! real time) is not run in one burst: the excess is skipped — the plant's clock slips behind the
+//! wall clock and the robot stands still in time for that long — and each slip is counted in
+//! [`Truth`] ("clock slips"), so a test can tell that the stand-in itself was late. Replies are
+//! written when due (the reply latency after the command that asked for them); a writer thread
+//! that wakes late writes every overdue reply at once, in due order.
 
 pub mod clock;
 pub mod config;

@@ -409,8 +409,8 @@ pub fn run_with_link<A: Actuators>(
         } else {
             reply_age(t0, t_written, dt)
         };
-        // The watchdog's clock: deadlines, not wake-ups (SafetyLimits::watchdog_ms).
-        walker.set_deadline_period((1 + tick.skipped) as f64 * period_s);
+        // The watchdog's clock: periods and deadlines, not wake-ups (SafetyLimits::watchdog_ms).
+        walker.set_loop_timing(period_s, (1 + tick.skipped) as f64 * period_s);
         let out = walker.tick(&readings, fresh, dt, age);
         let write = act.command_torque(&out.torques);
         let t1 = now_ns();

@@ -40,13 +40,14 @@ pub struct SafetyLimits {
     /// Inter-leg angle `|theta1 - theta2|` beyond which the machine is falling (splits), rad.
     pub fall_split: f64,
     /// How long a joint may go without a fresh reading, ms of loop time (the last good one is
-    /// held meanwhile). The loop's time is counted on its deadline grid when the loop tells it
-    /// ([`Walker::set_deadline_period`]; the measured periods otherwise), so wake-up jitter
-    /// cannot move the stop by a tick, while a late loop counts every deadline it missed. Ticks
-    /// are samples, so the silence is judged to the nearest tick: the stop comes at the first
-    /// tick that ends more than half its period after `watchdog_ms` of silence — at 1 ms and
-    /// 25 ms, the 26th silent tick. The stop says whether the joint was silent or the loop itself
-    /// was late ([`Fault::Watchdog`]).
+    /// held meanwhile). A joint is silent while the requests the loop sends it each tick go
+    /// unanswered, so the silence is counted in the loop's periods, one per tick
+    /// ([`Walker::set_loop_timing`]; the measured period when the loop does not say): wake-up
+    /// jitter cannot move the stop by a tick, and a loop that was itself late (a starved
+    /// controller sends no requests) does not make a joint silent — [`Fault::Watchdog`] reports
+    /// the real time too, and which of the two it was. The silence is judged to the nearest
+    /// tick: the stop comes at the first tick more than half a period past `watchdog_ms` — at
+    /// 1 ms and 25 ms, the 26th unanswered tick.
     pub watchdog_ms: f64,
     /// The key of the tick-counting watchdog of earlier versions. It is refused (by
     /// [`Walker::new`], naming `watchdog_ms`) rather than converted: a count of ticks meant a
@@ -299,11 +300,11 @@ pub enum Fault {
         joint: usize,
         /// Ticks without a reading.
         ticks: u32,
-        /// Loop time without a reading, ms.
+        /// Time without a reading, ms (the loop's deadlines: its own lateness included).
         silent_ms: f64,
-        /// The longest loop period meanwhile, ms: about the period when the joint fell silent
-        /// on time, most of `silent_ms` when the loop itself was late (a starved controller:
-        /// the requests the replies answer were not sent).
+        /// The longest loop period meanwhile, ms: about the period when the loop was on time,
+        /// far more when the loop itself was late too (a starved controller sends no requests,
+        /// so its lateness is in `silent_ms` but not in `ticks`).
         longest_period_ms: f64,
     },
     /// A motor reported a fault.
@@ -350,11 +351,15 @@ impl fmt::Display for Fault {
                     "no reading from {} for {silent_ms:.1} ms ({ticks} ticks); ",
                     JOINT_NAMES[joint]
                 )?;
-                if longest_period_ms > 0.5 * silent_ms {
+                // Every tick sent the joint a request; a period far above the mean is the loop's
+                // own lateness.
+                let mean = silent_ms / f64::from(ticks.max(1));
+                if longest_period_ms > 2.0 * mean {
                     write!(
                         f,
-                        "the loop itself was late (one period of {longest_period_ms:.1} ms): the \
-                         controller was starved, not the joint"
+                        "the loop itself was late too (one period of {longest_period_ms:.1} ms; a \
+                         starved controller sends no requests, so only the {ticks} periods it did \
+                         send them count): the joint is silent"
                     )
                 } else {
                     write!(
@@ -432,8 +437,10 @@ pub struct Walker {
     /// Loop time since each joint's last fresh reading, s, and the longest period meanwhile.
     silent: [f64; JOINTS],
     longest_dt: [f64; JOINTS],
-    /// The next tick's distance from the previous one on the loop's deadline grid, s.
-    deadline_dt: Option<f64>,
+    /// The next tick's (period, distance from the previous tick on the deadline grid), s.
+    loop_timing: Option<(f64, f64)>,
+    /// Loop periods each joint has been silent for (one per tick), s.
+    unanswered: [f64; JOINTS],
     /// The reading each joint's stuck check compares with (the last one that moved).
     anchor: [f64; JOINTS],
     /// How far the reference moved each joint since its anchor, rad.
@@ -503,7 +510,8 @@ impl Walker {
             stale: [0; JOINTS],
             silent: [0.0; JOINTS],
             longest_dt: [0.0; JOINTS],
-            deadline_dt: None,
+            loop_timing: None,
+            unanswered: [0.0; JOINTS],
             anchor: [0.0; JOINTS],
             travel: [0.0; JOINTS],
             ankle,
@@ -544,11 +552,12 @@ impl Walker {
         self.stance
     }
 
-    /// Tells the next [`Self::tick`] how far its deadline is from the previous tick's (the
-    /// period times one plus the deadlines skipped), s: the clock of the watchdog
+    /// Tells the next [`Self::tick`] the loop's `period` and how far its deadline is from the
+    /// previous tick's (`period` times one plus the deadlines skipped), s: the watchdog's clock
     /// ([`SafetyLimits::watchdog_ms`]). Without it the watchdog counts the measured period.
-    pub fn set_deadline_period(&mut self, dt: f64) {
-        self.deadline_dt = (dt.is_finite() && dt > 0.0).then_some(dt);
+    pub fn set_loop_timing(&mut self, period: f64, deadline_dt: f64) {
+        let ok = |x: f64| x.is_finite() && x > 0.0;
+        self.loop_timing = (ok(period) && ok(deadline_dt)).then_some((period, deadline_dt));
     }
 
     /// One sample: the newest readings (with which are fresh), the period since the previous
@@ -566,8 +575,8 @@ impl Walker {
         let dt = if dt.is_finite() && dt > 0.0 { dt } else { 1e-3 };
         let age = if age.is_finite() { age.clamp(0.0, dt) } else { 0.0 };
         self.t += dt;
-        let grid_dt = self.deadline_dt.take().unwrap_or(dt);
-        let fault = self.check_readings(readings, fresh, self.t - age, grid_dt);
+        let timing = self.loop_timing.take().unwrap_or((dt, dt));
+        let fault = self.check_readings(readings, fresh, self.t - age, timing);
         let phi = self.follow.model().params().phi;
         let pose = pose_from_joints(&self.predicted(), self.stance, phi);
         let mut x = CompassState {
@@ -715,7 +724,7 @@ impl Walker {
         r: &[JointReading; JOINTS],
         fresh: Fresh,
         t_sample: f64,
-        grid_dt: f64,
+        (period, grid_dt): (f64, f64),
     ) -> Option<Fault> {
         let mut fault = None;
         #[allow(clippy::needless_range_loop)] // i indexes five per-joint arrays at once
@@ -723,6 +732,7 @@ impl Walker {
             if fresh.contains(i) {
                 self.stale[i] = 0;
                 self.silent[i] = 0.0;
+                self.unanswered[i] = 0.0;
                 self.longest_dt[i] = 0.0;
                 let q = r[i].position;
                 if !q.is_finite() {
@@ -756,9 +766,10 @@ impl Walker {
             } else {
                 self.stale[i] += 1;
                 self.silent[i] += grid_dt;
+                self.unanswered[i] += period;
                 self.longest_dt[i] = self.longest_dt[i].max(grid_dt);
                 // To the nearest tick (SafetyLimits::watchdog_ms).
-                if self.silent[i] - 0.5 * grid_dt > self.cfg.safety.watchdog_ms * 1e-3 {
+                if self.unanswered[i] - 0.5 * period > self.cfg.safety.watchdog_ms * 1e-3 {
                     fault = fault.or(Some(Fault::Watchdog {
                         joint: i,
                         ticks: self.stale[i],

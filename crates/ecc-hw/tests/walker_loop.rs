@@ -264,3 +264,87 @@ fn a_stall_of_thirty_or_sixty_ms_mid_step_does_not_lose_the_swing_foot() {
         }
     }
 }
+
+/// Issue 13, item 3: the watchdog counts the periods in which the loop asked a joint and got no
+/// answer (`SafetyLimits::watchdog_ms`, on the loop's deadline grid). A loop that was itself
+/// late 30 ms sends no requests meanwhile and does not make a joint silent; 26 on-time periods
+/// without a reading stop the walk with the joint named as silent; and when the loop was late
+/// too the stop says so, with the real time.
+#[test]
+fn the_watchdog_counts_unanswered_periods_and_names_a_late_loop() {
+    let cfg = WalkerConfig::default();
+    let x0 = CompassState::new(cfg.theta0, cfg.dtheta0);
+    let m = Machine::new(mismatched(0.0), x0);
+    let r = m.readings();
+    let fresh_ticks = |w: &mut Walker, n: usize| {
+        for _ in 0..n {
+            w.set_loop_timing(1e-3, 1e-3);
+            assert!(w.tick(&r, Fresh(0b111), 1e-3, 1e-3).fault.is_none());
+        }
+    };
+    // The hip unanswered across a 30 ms stall of the loop and 25 on-time periods: each tick is
+    // one request, so the 26th unanswered one stops, after 56 ms of real time.
+    let mut w = Walker::new(WalkerConfig::default()).unwrap();
+    fresh_ticks(&mut w, 5);
+    w.set_loop_timing(1e-3, 31e-3);
+    assert!(
+        w.tick(&r, Fresh(0b110), 31e-3, 1e-3).fault.is_none(),
+        "one late period is one request"
+    );
+    for k in 0..24 {
+        w.set_loop_timing(1e-3, 1e-3);
+        let out = w.tick(&r, Fresh(0b110), 1e-3, 1e-3);
+        assert!(out.fault.is_none(), "stopped after {} unanswered periods", k + 2);
+    }
+    w.set_loop_timing(1e-3, 1e-3);
+    let f = w
+        .tick(&r, Fresh(0b110), 1e-3, 1e-3)
+        .fault
+        .expect("the 26th unanswered period stops");
+    let ecc_hw::walker::Fault::Watchdog {
+        joint: 0,
+        ticks: 26,
+        silent_ms,
+        longest_period_ms,
+    } = f
+    else {
+        panic!("{f}")
+    };
+    assert!(
+        (silent_ms - 56.0).abs() < 1e-9 && (longest_period_ms - 31.0).abs() < 1e-9,
+        "{f}"
+    );
+    assert!(f.to_string().contains("the loop itself was late too"), "{f}");
+
+    // On time throughout: 25 unanswered periods pass, the 26th stops, and blames the joint.
+    let mut w = Walker::new(WalkerConfig::default()).unwrap();
+    fresh_ticks(&mut w, 5);
+    for _ in 0..25 {
+        w.set_loop_timing(1e-3, 1e-3);
+        assert!(w.tick(&r, Fresh(0b110), 1e-3, 1e-3).fault.is_none());
+    }
+    w.set_loop_timing(1e-3, 1e-3);
+    let f = w.tick(&r, Fresh(0b110), 1e-3, 1e-3).fault.unwrap();
+    assert!(
+        matches!(
+            f,
+            ecc_hw::walker::Fault::Watchdog {
+                joint: 0,
+                ticks: 26,
+                ..
+            }
+        ),
+        "{f}"
+    );
+    assert!(
+        f.to_string().contains("the loop was on time") && f.to_string().contains("26.0 ms"),
+        "{f}"
+    );
+
+    // A stall of the loop alone — 30 ms, after which the replies are there — is no silence.
+    let mut w = Walker::new(WalkerConfig::default()).unwrap();
+    fresh_ticks(&mut w, 5);
+    w.set_loop_timing(1e-3, 31e-3);
+    assert!(w.tick(&r, Fresh(0b111), 31e-3, 1e-3).fault.is_none());
+    fresh_ticks(&mut w, 5);
+}

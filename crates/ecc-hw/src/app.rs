@@ -574,6 +574,15 @@ impl AppConfig {
         Ok(vr)
     }
 
+    /// The SLCAN bit rate `bus.bitrate` names, checked without opening anything (so it can be
+    /// refused before the virtual robot spawns or a port opens).
+    ///
+    /// # Errors
+    /// A rate SLCAN has no `S` command for.
+    pub fn slcan_bitrate(&self) -> Result<Bitrate, SetupError> {
+        bitrate(self.bus.bitrate)
+    }
+
     fn check(&self) -> Result<(), SetupError> {
         if !(self.duration.is_finite() && self.duration > 0.0 && self.duration <= 86_400.0) {
             return Err(err(format!("duration: {} s is not in (0, 86400]", self.duration)));
@@ -673,7 +682,7 @@ pub fn execute(cfg: &AppConfig, stop: Arc<AtomicBool>) -> Result<Outcome, SetupE
                 VirtualBus::Dynamixel => Err(cfg.dynamixel_config()?),
                 VirtualBus::Slcan => Ok(cfg.mit_config()?),
             };
-            let rate = bitrate(cfg.bus.bitrate)?;
+            let rate = cfg.slcan_bitrate()?;
             let robot = VirtualRobot::spawn(vr)?;
             let path = robot.path().to_string_lossy().into_owned();
             let out = match drivers {

@@ -531,7 +531,16 @@ fn binary_prints_the_path_first_and_a_summary_last() {
     use std::io::BufRead;
     use std::process::{Command, Stdio};
     let mut child = Command::new(env!("CARGO_BIN_EXE_ecc-virtual-robot"))
-        .args(["--duration", "0.6", "--status-every", "0", "--mismatch", "0.05"])
+        .args([
+            "--duration",
+            "0.6",
+            "--status-every",
+            "0",
+            "--mismatch",
+            "0.05",
+            "--output-queue",
+            "64",
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -561,4 +570,12 @@ fn binary_prints_the_path_first_and_a_summary_last() {
         .unwrap();
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("mismatch"));
+    // The summary reports the queue of answers and its bound.
+    assert!(rest.contains("queue peak") && rest.contains("of 64,"), "{rest}");
+    let bad = Command::new(env!("CARGO_BIN_EXE_ecc-virtual-robot"))
+        .args(["--output-queue", "0"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("`output_queue`"));
 }

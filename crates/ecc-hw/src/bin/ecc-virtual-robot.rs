@@ -57,6 +57,10 @@ struct Args {
     /// Motor torque limit, N m.
     #[arg(long, value_name = "NM")]
     torque_limit: Option<f64>,
+    /// Answers that may wait for their due time at once; beyond it the oldest is dropped and
+    /// counted (a host flooding the port costs answers, never memory).
+    #[arg(long, value_name = "N")]
+    output_queue: Option<usize>,
     /// Stop after this many seconds (default: run until Ctrl-C).
     #[arg(long, value_name = "S")]
     duration: Option<f64>,
@@ -97,6 +101,9 @@ impl Args {
         }
         if let Some(t) = self.torque_limit {
             cfg.motors.torque_limit = t;
+        }
+        if let Some(n) = self.output_queue {
+            cfg.output_queue = n;
         }
         cfg.validate()?;
         Ok(cfg)
@@ -145,8 +152,8 @@ fn run(args: &Args) -> Result<(), Box<dyn Error>> {
                 (true, Some(o)) => o.to_string(),
             };
             eprintln!(
-                "[{elapsed:7.2} s] {state}: t {:.2} s, {} steps, {:.3} m, {} commands, {} replies",
-                t.t, t.steps, t.distance, t.device.commands, t.device.replies
+                "[{elapsed:7.2} s] {state}: t {:.2} s, {} steps, {:.3} m, {} commands, {} replies, {} answers dropped",
+                t.t, t.steps, t.distance, t.device.commands, t.device.replies, t.io.queue_dropped
             );
         }
     };

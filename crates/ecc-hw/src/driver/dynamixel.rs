@@ -328,18 +328,26 @@ impl fmt::Display for TimingWarning {
     }
 }
 
+/// The baud rates a servo can be set to, for messages.
+fn baud_rates() -> String {
+    BAUD_RATES.map(|b| b.to_string()).join(", ")
+}
+
 /// Why a [`DynamixelConfig`] was refused.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum ConfigError {
     /// No servos.
+    #[error("DYNAMIXEL driver configured without servos")]
     NoServos,
     /// More than [`MAX_SERVOS`].
+    #[error("DYNAMIXEL driver configured with {count} servos, at most {MAX_SERVOS}")]
     TooManyServos {
         /// How many were given.
         count: usize,
     },
     /// An id above 252 (253–255 are header, broadcast and reserved).
+    #[error("DYNAMIXEL servo `{servo}`: id {id} is not a device id (0..=252)")]
     BadId {
         /// The servo.
         servo: String,
@@ -347,6 +355,7 @@ pub enum ConfigError {
         id: u8,
     },
     /// Two servos share an id.
+    #[error("DYNAMIXEL servo `{servo}`: id {id} is already used by `{other}`")]
     DuplicateId {
         /// The later servo.
         servo: String,
@@ -356,6 +365,7 @@ pub enum ConfigError {
         id: u8,
     },
     /// A unit or constant that must be positive and finite is not.
+    #[error("DYNAMIXEL servo `{servo}`: {field} {value} must be positive")]
     NotPositive {
         /// The servo.
         servo: String,
@@ -365,6 +375,7 @@ pub enum ConfigError {
         value: f64,
     },
     /// `offset_rad` is NaN or infinite.
+    #[error("DYNAMIXEL servo `{servo}`: offset {offset} rad is not finite")]
     NonFiniteOffset {
         /// The servo.
         servo: String,
@@ -372,71 +383,34 @@ pub enum ConfigError {
         offset: f64,
     },
     /// A baud rate no DYNAMIXEL servo can be set to ([`BAUD_RATES`]).
+    #[error(
+        "DYNAMIXEL bus: baud rate {baud} is not one a servo can be set to ({})",
+        baud_rates()
+    )]
     UnsupportedBaud {
         /// The rate given, bit/s.
         baud: u32,
     },
     /// Return delay beyond 508 µs (254 units).
+    #[error("DYNAMIXEL bus: return delay {us} us exceeds 508 us (254 units of 2 us)")]
     ReturnDelay {
         /// The delay given, µs.
         us: u16,
     },
 }
 
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::NoServos => f.write_str("DYNAMIXEL driver configured without servos"),
-            Self::TooManyServos { count } => {
-                write!(
-                    f,
-                    "DYNAMIXEL driver configured with {count} servos, at most {MAX_SERVOS}"
-                )
-            }
-            Self::BadId { servo, id } => {
-                write!(
-                    f,
-                    "DYNAMIXEL servo `{servo}`: id {id} is not a device id (0..=252)"
-                )
-            }
-            Self::DuplicateId { servo, other, id } => {
-                write!(
-                    f,
-                    "DYNAMIXEL servo `{servo}`: id {id} is already used by `{other}`"
-                )
-            }
-            Self::NotPositive { servo, field, value } => {
-                write!(f, "DYNAMIXEL servo `{servo}`: {field} {value} must be positive")
-            }
-            Self::NonFiniteOffset { servo, offset } => {
-                write!(f, "DYNAMIXEL servo `{servo}`: offset {offset} rad is not finite")
-            }
-            Self::UnsupportedBaud { baud } => write!(
-                f,
-                "DYNAMIXEL bus: baud rate {baud} is not one a servo can be set to ({})",
-                BAUD_RATES.map(|b| b.to_string()).join(", ")
-            ),
-            Self::ReturnDelay { us } => {
-                write!(
-                    f,
-                    "DYNAMIXEL bus: return delay {us} us exceeds 508 us (254 units of 2 us)"
-                )
-            }
-        }
-    }
-}
-
-impl std::error::Error for ConfigError {}
-
 /// A driver error.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum DynamixelError {
     /// The configuration is inconsistent (kind `Config`).
-    Config(ConfigError),
+    #[error("{0}")]
+    Config(#[source] ConfigError),
     /// The port failed; the kind is the port error's.
-    Port(TransportError),
+    #[error("DYNAMIXEL bus: {0}")]
+    Port(#[source] TransportError),
     /// A servo did not answer a setup instruction within the reply timeout (kind `Timeout`).
+    #[error("DYNAMIXEL servo `{servo}`: no status packet to {what} within {} ms", waited.as_millis())]
     NoReply {
         /// The servo.
         servo: Arc<str>,
@@ -446,6 +420,7 @@ pub enum DynamixelError {
         waited: Duration,
     },
     /// A servo answered a setup instruction with an error (kind from the error byte).
+    #[error("DYNAMIXEL servo `{servo}`: {what} answered with {error} (error byte {:#04x})", error.0)]
     Status {
         /// The servo.
         servo: Arc<str>,
@@ -455,8 +430,10 @@ pub enum DynamixelError {
         error: StatusError,
     },
     /// The port kept refusing output for [`DynamixelConfig::tx_timeout`] (kind `Timeout`).
+    #[error("DYNAMIXEL bus: the port did not take the output in time")]
     TransmitTimeout,
     /// One torque, or one reading slot, per servo (kind `InvalidCommand`).
+    #[error("DYNAMIXEL driver: got {got} values for {expected} servos")]
     WrongLength {
         /// Servos.
         expected: usize,
@@ -484,39 +461,6 @@ impl DynamixelError {
                 _ => ErrorKind::Other,
             },
             Self::WrongLength { .. } => ErrorKind::InvalidCommand,
-        }
-    }
-}
-
-impl fmt::Display for DynamixelError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Config(e) => write!(f, "{e}"),
-            Self::Port(e) => write!(f, "DYNAMIXEL bus: {e}"),
-            Self::NoReply { servo, what, waited } => write!(
-                f,
-                "DYNAMIXEL servo `{servo}`: no status packet to {what} within {} ms",
-                waited.as_millis()
-            ),
-            Self::Status { servo, what, error } => write!(
-                f,
-                "DYNAMIXEL servo `{servo}`: {what} answered with {error} (error byte {:#04x})",
-                error.0
-            ),
-            Self::TransmitTimeout => f.write_str("DYNAMIXEL bus: the port did not take the output in time"),
-            Self::WrongLength { expected, got } => {
-                write!(f, "DYNAMIXEL driver: got {got} values for {expected} servos")
-            }
-        }
-    }
-}
-
-impl std::error::Error for DynamixelError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            Self::Config(e) => Some(e),
-            Self::Port(e) => Some(e),
-            _ => None,
         }
     }
 }

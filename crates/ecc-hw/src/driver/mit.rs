@@ -140,22 +140,26 @@ impl MitConfig {
 }
 
 /// Why a [`MitConfig`] was refused.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum ConfigError {
     /// No motors.
+    #[error("MIT driver configured without motors")]
     NoMotors,
     /// More than [`MAX_MOTORS`].
+    #[error("MIT driver configured with {count} motors, at most {MAX_MOTORS}")]
     TooManyMotors {
         /// How many were given.
         count: usize,
     },
     /// CAN id 0.
+    #[error("MIT motor `{motor}`: CAN id 0 is not a motor id")]
     ZeroId {
         /// The motor.
         motor: String,
     },
     /// Two motors share a CAN id.
+    #[error("MIT motor `{motor}`: CAN id {can_id} is already used by `{other}`")]
     DuplicateId {
         /// The later motor.
         motor: String,
@@ -165,6 +169,7 @@ pub enum ConfigError {
         can_id: u8,
     },
     /// A motor's id equals the host id, so its commands would look like replies.
+    #[error("MIT motor `{motor}`: CAN id {can_id} is the host id replies come on")]
     HostIdClash {
         /// The motor.
         motor: String,
@@ -172,6 +177,7 @@ pub enum ConfigError {
         can_id: u8,
     },
     /// `offset_rad` is NaN or infinite.
+    #[error("MIT motor `{motor}`: offset {offset} rad is not finite")]
     NonFiniteOffset {
         /// The motor.
         motor: String,
@@ -179,38 +185,6 @@ pub enum ConfigError {
         offset: f64,
     },
 }
-
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::NoMotors => f.write_str("MIT driver configured without motors"),
-            Self::TooManyMotors { count } => {
-                write!(
-                    f,
-                    "MIT driver configured with {count} motors, at most {MAX_MOTORS}"
-                )
-            }
-            Self::ZeroId { motor } => write!(f, "MIT motor `{motor}`: CAN id 0 is not a motor id"),
-            Self::DuplicateId { motor, other, can_id } => {
-                write!(
-                    f,
-                    "MIT motor `{motor}`: CAN id {can_id} is already used by `{other}`"
-                )
-            }
-            Self::HostIdClash { motor, can_id } => {
-                write!(
-                    f,
-                    "MIT motor `{motor}`: CAN id {can_id} is the host id replies come on"
-                )
-            }
-            Self::NonFiniteOffset { motor, offset } => {
-                write!(f, "MIT motor `{motor}`: offset {offset} rad is not finite")
-            }
-        }
-    }
-}
-
-impl std::error::Error for ConfigError {}
 
 /// A driver error; `E` is the bus's error.
 #[derive(Debug)]

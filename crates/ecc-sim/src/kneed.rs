@@ -1651,6 +1651,19 @@ pub fn write_csv(w: &mut impl Write, ts: &KneedTimeSeries) -> io::Result<()> {
 /// # Errors
 /// Those of `w`.
 pub fn write_fixed_point_report(w: &mut impl Write, sc: &KneedScenario, fp: &FixedPoint) -> io::Result<()> {
+    write_fixed_point_report_with(w, sc, fp, &crate::poincare::GaitCriteria::default())
+}
+
+/// [`write_fixed_point_report`] judging the walking gait by `gait`.
+///
+/// # Errors
+/// Whatever writing to `w` returns.
+pub fn write_fixed_point_report_with(
+    w: &mut impl Write,
+    sc: &KneedScenario,
+    fp: &FixedPoint,
+    gait: &crate::poincare::GaitCriteria,
+) -> io::Result<()> {
     let x = state_from_section(&sc.model, &fp.x);
     writeln!(w, "scenario:   {} — {}", sc.name, sc.description)?;
     writeln!(
@@ -1702,13 +1715,12 @@ pub fn write_fixed_point_report(w: &mut impl Write, sc: &KneedScenario, fp: &Fix
             e.norm()
         )?;
     }
-    let gait = crate::poincare::GaitCriteria::default();
     writeln!(
         w,
         "verdict: {} (spectral radius {:.4}), {}",
         if fp.is_stable() { "stable" } else { "unstable" },
         fp.spectral_radius(),
-        match fp.walking(&gait) {
+        match fp.walking(gait) {
             Ok(()) => "a walking gait".to_owned(),
             Err(why) => format!("but NOT a walking gait: {why}: a degenerate fixed point"),
         }

@@ -99,6 +99,7 @@ pub fn fixed_point(a: &FixedPointArgs, w: &mut impl Write, mut sc: KneedScenario
             format!("{} must be a positive number", fmt_float(p.tol)),
         ));
     }
+    let gait = super::limit_cycle::gait_criteria(p)?;
     cfg.fd_step = p.fd_step;
     cfg.tol = p.tol;
     cfg.max_iter = p.max_iter;
@@ -121,7 +122,7 @@ pub fn fixed_point(a: &FixedPointArgs, w: &mut impl Write, mut sc: KneedScenario
         scenario: sc.name.clone(),
         err,
     })?;
-    kneed::write_fixed_point_report(w, &sc, &fp).map_err(|e| CliError::Output {
+    kneed::write_fixed_point_report_with(w, &sc, &fp, &gait).map_err(|e| CliError::Output {
         path: PathBuf::from("<stdout>"),
         message: e.to_string(),
     })

@@ -69,7 +69,7 @@ fn poincare_config(sc: &Scenario, a: &PoincareArgs) -> Result<PoincareConfig, Cl
 }
 
 /// The walking-gait criteria of the options.
-fn gait_criteria(a: &PoincareArgs) -> Result<GaitCriteria, CliError> {
+pub(super) fn gait_criteria(a: &PoincareArgs) -> Result<GaitCriteria, CliError> {
     for (opt, v) in [
         ("--min-step-length", a.min_step_length),
         ("--min-speed", a.min_speed),

@@ -115,7 +115,7 @@ fn a_fifo_as_the_log_gets_a_complete_log() {
 }
 
 /// SIGINT and SIGTERM stop the walk normally: exit 0, the log complete at its path, no
-/// temporary file beside it.
+/// temporary file beside it, and the summary names the signal.
 #[test]
 fn signals_end_the_walk_with_a_complete_log_and_no_litter() {
     for sig in ["INT", "TERM"] {
@@ -143,6 +143,14 @@ fn signals_end_the_walk_with_a_complete_log_and_no_litter() {
             String::from_utf8_lossy(&out.stderr)
         );
         assert_eq!(names(&dir), vec!["walk.mcap"], "SIG{sig}: no temporary file");
+        // The summary names the signal that stopped the walk (SIGTERM is not "Ctrl-C").
+        let summary = String::from_utf8_lossy(&out.stdout);
+        let said = if sig == "INT" {
+            "stopped by Ctrl-C (SIGINT)"
+        } else {
+            "stopped by SIGTERM"
+        };
+        assert!(summary.contains(said), "SIG{sig}: {summary}");
         assert!(message_count(&log) > 500, "SIG{sig}");
     }
 }

@@ -161,7 +161,8 @@ pub struct FaultCounters {
 pub enum StopReason {
     /// The configured duration elapsed.
     Duration,
-    /// A stop was requested (Ctrl-C).
+    /// A stop was requested (the stop flag: Ctrl-C, SIGTERM, or a caller's own; which signal it
+    /// was is [`LoopReport::stop_signal`]).
     Interrupted,
     /// The walker's safety checks fired.
     Fault(Fault),
@@ -187,7 +188,7 @@ impl fmt::Display for StopReason {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Duration => f.write_str("duration reached"),
-            Self::Interrupted => f.write_str("stopped by request (Ctrl-C)"),
+            Self::Interrupted => f.write_str("stopped by request"),
             Self::Fault(x) => write!(f, "safety stop: {x}"),
             Self::Bus { kind, message } => write!(f, "bus failure ({kind}): {message}"),
             Self::EnableFailed(m) => write!(f, "could not enable the motors: {m}"),
@@ -256,6 +257,9 @@ pub struct LoopReport {
     /// What the motor said its fault was, after a [`Fault::Motor`] stop
     /// ([`Actuators::fault_detail`]).
     pub fault_detail: Option<String>,
+    /// The signal that set the stop flag, when the program knows it (`SIGINT` for Ctrl-C,
+    /// `SIGTERM`), named in [`Self::stop_message`].
+    pub stop_signal: Option<&'static str>,
 }
 
 impl LoopReport {
@@ -266,6 +270,11 @@ impl LoopReport {
             (StopReason::Fault(Fault::Motor { joint, .. }), Some(d)) => {
                 format!("safety stop: {} reported {d}", crate::robot::JOINT_NAMES[*joint])
             }
+            (StopReason::Interrupted, _) => match self.stop_signal {
+                Some("SIGINT") => "stopped by Ctrl-C (SIGINT)".into(),
+                Some(sig) => format!("stopped by {sig}"),
+                None => StopReason::Interrupted.to_string(),
+            },
             (s, _) => s.to_string(),
         }
     }
@@ -328,6 +337,7 @@ pub fn run_with_link<A: Actuators>(
         rt,
         disable_error: None,
         fault_detail: None,
+        stop_signal: None,
     };
     if let Err(e) = act.enable() {
         report.stop = StopReason::EnableFailed(e.to_string());

@@ -60,7 +60,7 @@ mod wiring;
 
 use std::io::Write as _;
 use std::process::ExitCode;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, AtomicUsize};
 use std::sync::Arc;
 
 use clap::Parser;
@@ -96,7 +96,7 @@ pub struct Outcome {
 /// [`SetupError`] for a bad configuration or a device that cannot be opened; no motor has been
 /// enabled then.
 pub fn execute(cfg: &AppConfig, stop: Arc<AtomicBool>) -> Result<Outcome, SetupError> {
-    wiring::run(cfg.plan()?, &stop)
+    wiring::run(cfg.plan()?, &stop, None)
 }
 
 /// `ecc-controller`'s `main`.
@@ -115,13 +115,20 @@ pub fn main() -> ExitCode {
     };
     cfg.apply(&cli);
     let stop = Arc::new(AtomicBool::new(false));
+    // Which signal it was, so that SIGTERM is not reported as Ctrl-C.
+    let signal = Arc::new(AtomicUsize::new(0));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        if let Err(e) = signal_hook::flag::register(sig, Arc::clone(&stop)) {
+        let registered = signal_hook::flag::register_usize(sig, Arc::clone(&signal), sig as usize)
+            .and_then(|_| signal_hook::flag::register(sig, Arc::clone(&stop)));
+        if let Err(e) = registered {
             eprintln!("ecc-controller: cannot install the Ctrl-C handler ({e}); refusing to drive motors");
             return ExitCode::from(2);
         }
     }
-    let out = match execute(&cfg, stop) {
+    let out = match cfg
+        .plan()
+        .and_then(|plan| wiring::run(plan, &stop, Some(&signal)))
+    {
         Ok(o) => o,
         Err(e) => {
             eprintln!("ecc-controller: {e}");

@@ -1,7 +1,7 @@
 //! A checked [`Plan`] put to work: the bus it names opened, the log started, the walker driven
 //! over the bus until the duration, Ctrl-C or a fault, and everything closed again.
 
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use ecc_sim::log::LogMeta;
 
@@ -16,11 +16,16 @@ use super::config::{BusPlan, Plan, VirtualDrivers};
 use super::error::SetupError;
 use super::Outcome;
 
-/// Runs a plan.
+/// Runs a plan. `signal`, when given, holds the number of the signal that set `stop` (0 for
+/// none), so that the report names it.
 ///
 /// # Errors
 /// A device that cannot be opened; no motor has been enabled then.
-pub(super) fn run(plan: Plan, stop: &AtomicBool) -> Result<Outcome, SetupError> {
+pub(super) fn run(
+    plan: Plan,
+    stop: &AtomicBool,
+    signal: Option<&AtomicUsize>,
+) -> Result<Outcome, SetupError> {
     let Plan {
         mut walker,
         model,
@@ -78,6 +83,8 @@ pub(super) fn run(plan: Plan, stop: &AtomicBool) -> Result<Outcome, SetupError> 
                 &mut |a: &MitActuators<_>| a.stats().malformed,
             ),
         };
+        let mut report = report;
+        report.stop_signal = signal.and_then(|s| signal_name(s.load(Ordering::SeqCst)));
         let log = log.map(|l| l.finish(&report).map_err(|e| e.to_string()));
         Ok(Outcome {
             report,
@@ -185,4 +192,13 @@ fn slcan_corrupt<P: std::io::Read + std::io::Write>(a: &MitActuators<SlcanBus<P>
 fn dxl_corrupt<P: std::io::Read + std::io::Write>(a: &DynamixelActuators<P>) -> u64 {
     let s = a.stats();
     s.crc_errors + s.bad_lengths + s.resyncs
+}
+
+/// The name of a stop signal `ecc-controller` handles.
+fn signal_name(sig: usize) -> Option<&'static str> {
+    match i32::try_from(sig).ok()? {
+        signal_hook::consts::SIGINT => Some("SIGINT"),
+        signal_hook::consts::SIGTERM => Some("SIGTERM"),
+        _ => None,
+    }
 }

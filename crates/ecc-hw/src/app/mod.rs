@@ -49,8 +49,10 @@
 //! [virtual_robot.faults]       # seeded fault injection (virtual_robot::faults)
 //! ```
 //!
-//! Exit status: 0 after a normal stop (duration, Ctrl-C), 1 after a safety or bus stop, 2 for a
-//! bad configuration or a device that cannot be opened — in which case no motor was enabled.
+//! Exit status: 0 after a normal stop (duration, Ctrl-C or SIGTERM), 1 after a safety or bus stop
+//! or a log that could not be written, 2 for a bad configuration or a device that cannot be
+//! opened — in which case no motor was enabled. Every configuration is built and checked
+//! ([`AppConfig::plan`]) before any device opens or the virtual robot starts.
 
 mod cli;
 mod config;

@@ -152,6 +152,10 @@ pub struct FaultCounters {
     /// Frames the link could not read (the driver's and transport's counters, when the caller
     /// supplies them: [`run_with_link`]).
     pub corrupt_frames: u64,
+    /// Frames the link could not read during the safe stop, after the last tick (the replies to
+    /// the last commands, the zero torque and the disable): not in any tick's record, so not in
+    /// `corrupt_frames`.
+    pub corrupt_frames_after_stop: u64,
     /// Fresh readings carrying a motor fault code, per joint.
     pub motor_faults: [u64; JOINTS],
 }
@@ -475,6 +479,7 @@ pub fn run_with_link<A: Actuators>(
     // no torque), then disable every motor.
     let _ = act.command_torque(&[Torque::ZERO; JOINTS]);
     report.disable_error = act.disable().err().map(|e| e.to_string());
+    report.faults.corrupt_frames_after_stop = link(act).saturating_sub(corrupt_seen);
     if let StopReason::Fault(Fault::Motor { joint, code }) = stop_reason {
         report.fault_detail = act.fault_detail(joint, code);
     }

@@ -449,16 +449,17 @@ fn soak(bus: Bus) {
         }
         let f = &r.report.faults;
         let corrupted = t.corrupted.iter().sum::<u64>();
+        // The robot also damages replies the loop reads only during its safe stop.
+        let counted = f.corrupt_frames + f.corrupt_frames_after_stop;
         match bus {
             // An SLCAN line keeps its terminator: one damaged line, one parse error.
-            Bus::Can => assert_eq!(f.corrupt_frames, corrupted),
+            Bus::Can => assert_eq!(counted, corrupted),
             // A damaged DYNAMIXEL packet is one CRC error, bad length or resync, except when two
             // damaged packets touch (one run of skipped bytes) or a length field is shortened
             // (its packet counts twice): a few in ~1800.
             Bus::Dynamixel => assert!(
-                f.corrupt_frames.abs_diff(corrupted) <= corrupted / 200,
-                "{} counted, {corrupted} injected",
-                f.corrupt_frames
+                counted.abs_diff(corrupted) <= corrupted / 200,
+                "{counted} counted, {corrupted} injected"
             ),
         }
         for i in 0..JOINTS {

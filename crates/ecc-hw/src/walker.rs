@@ -1,4 +1,4 @@
-//! The controller of the real machine, one 1 ms sample at a time (§5 of the paper, SPEC.md
+//! The controller of the real machine, one 1 ms sample at a time (§5 of the paper, docs/scenarios.md
 //! fig8): encoders → pose and filtered velocities → heel-strike detection and stance swap →
 //! VIM model following (Eqs. 29–30) of the ECC-with-ZMP controller → swing-ankle PID → motor
 //! torques, with the safety checks in front of every output.
@@ -9,7 +9,7 @@
 //! returning zero torque.
 //!
 //! Heel strike is detected from the encoders: the swing foot reaches the ground
-//! (`theta1 + theta2 - 2 phi >= 0`, SPEC.md's guard) while the legs are crossed by more than
+//! (`theta1 + theta2 - 2 phi >= 0`, the guard of docs/conventions.md) while the legs are crossed by more than
 //! `strike_alpha_min` (which rejects the mid-stance scuff and encoder noise around it) and at
 //! least `min_step_time` after the previous strike (debounce). The roles of the legs then swap
 //! and the VIM is reset to the machine ([`ModelFollowing::on_heel_strike`]).
@@ -120,7 +120,7 @@ impl PidConfig {
 
 /// Everything the walker needs: the VIM (nominal model, controller gains, start), the PIDs,
 /// the velocity filter, heel-strike detection and safety. Defaults: the paper's experiment
-/// (SPEC.md fig8).
+/// (fig8 in docs/scenarios.md).
 #[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct WalkerConfig {

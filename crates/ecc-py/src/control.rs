@@ -657,7 +657,7 @@ impl PyEccZmp {
             AnkleRule::VirtualTime { t_switch } => Some(t_switch),
         })
     }
-    /// `eta` of Eq. (25), N·m·s/rad (meaningful in the hip mode).
+    /// `eta` of Eq. 25, N·m·s/rad (meaningful in the hip mode).
     #[getter]
     fn eta(slf: PyRef<'_, Self>) -> Result<f64> {
         Ok(law!(slf, EccZmp)?.eta())

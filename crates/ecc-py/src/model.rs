@@ -236,13 +236,13 @@ impl PyCompassModel {
         Ok(out_scalar(py, v, b)?)
     }
 
-    /// Virtual potential energy of Eq. (8), J (slope-normal angles, gravity `g cos(phi)`).
+    /// Virtual potential energy of Eq. 8, J (slope-normal angles, gravity `g cos(phi)`).
     fn virtual_potential_energy(&self, py: Python<'_>, theta: ArrayIn<'_>) -> Result<Py<PyAny>> {
         let (v, b) = over_theta(&theta, |t| self.inner.virtual_potential_energy(t))?;
         Ok(out_scalar(py, v, b)?)
     }
 
-    /// Virtual total energy `E_phi` of Eq. (7), J.
+    /// Virtual total energy `E_phi` of Eq. 7, J.
     fn virtual_energy(&self, py: Python<'_>, theta: ArrayIn<'_>, dtheta: ArrayIn<'_>) -> Result<Py<PyAny>> {
         let (v, b) = over_state(&theta, &dtheta, |x| self.inner.virtual_energy(x))?;
         Ok(out_scalar(py, v, b)?)
@@ -348,7 +348,7 @@ impl PyCompassModel {
         Ok(out_bool(py, v, b)?)
     }
 
-    /// Heel-strike reset map by the paper's Eqs. (4)–(6), with the relabelling
+    /// Heel-strike reset map by the paper's Eqs. 4–6, with the relabelling
     /// `theta⁺ = [theta2⁻, theta1⁻]`: a `HeelStrike` (arrays with a leading `n` for a batch).
     fn heel_strike(&self, py: Python<'_>, theta: ArrayIn<'_>, dtheta: ArrayIn<'_>) -> Result<PyHeelStrike> {
         let (v, b) = over_state(&theta, &dtheta, |x| impact::heel_strike(&self.inner, x))?;
@@ -410,7 +410,7 @@ impl PyCompassModel {
     }
 }
 
-/// ZMP of Eq. (14)/(15): `-(u1 + u_rm) / R_n`, m from the ankle along the surface; NaN where
+/// ZMP of Eqs. 14–15: `-(u1 + u_rm) / R_n`, m from the ankle along the surface; NaN where
 /// `R_n <= 0` (undefined). Scalars or arrays (broadcast by numpy's rules for equal shapes).
 #[pyfunction]
 #[pyo3(signature = (u1, r_n, u_rm = None))]

@@ -390,7 +390,7 @@ impl<C: Controller> Hybrid<C> {
         self.ended
     }
 
-    /// The augmented derivative at `(t, x)`: one controller call and Eq. (1) from the trig of `x`'s
+    /// The augmented derivative at `(t, x)`: one controller call and Eq. 1 from the trig of `x`'s
     /// angles ([`CompassModel::forward_dynamics_with`]), plus the integrands of `W` and `W_abs`.
     /// This is all an RK4 stage evaluates; guards and the ground reaction wait for the step's end.
     #[inline(always)]

@@ -13,9 +13,9 @@
 //! | 6. 3-link phase II | 3 | [`KneedModel`] | 7. passive knee strike | `theta2 - theta3` (the knee reaches full extension) | 8 |
 //! | 8. compass phase | 2 | straight [`VirtualCompass`] | 9. heel strike | `theta1 + theta2 - 2 phi`, legs crossed | 2 |
 //!
-//! Reset maps: 3 is the knee-strike map of Eq. (41) applied where `J_I dtheta = 0` (no loss to
+//! Reset maps: 3 is the knee-strike map of Eq. 41 applied where `J_I dtheta = 0` (no loss to
 //! round-off, Eq. 43); 5 is the identity (the constraint is released; the knee moves on with zero
-//! relative velocity); 7 is Eq. (41) with the loss of Eq. (43); 9 is the 2-link heel strike with the
+//! relative velocity); 7 is Eq. 41 with the loss of Eq. 43; 9 is the 2-link heel strike with the
 //! legs' inertia, the relabelling, and the release of the new swing knee (straight, no relative
 //! velocity: lossless). Every transition is a [`KneedEvent`] with its energy change.
 //!
@@ -278,9 +278,9 @@ pub struct KneedEvent {
     pub post: KneedState,
     /// Mechanical-energy change `E⁺ - E⁻`, J. Lock-on: the loss of the lock (Eq. 43, ~0); lock-off:
     /// the 3-link energy after minus the virtual compass's before (0 to round-off: the two models
-    /// agree); knee strike: Eq. (43); heel strike: the kinetic-energy loss.
+    /// agree); knee strike: Eq. 43; heel strike: the kinetic-energy loss.
     pub energy_change: f64,
-    /// Knee impulse `lambda_I` of Eq. (41) at lock-on and knee strike, N·m·s (0 otherwise).
+    /// Knee impulse `lambda_I` of Eq. 41 at lock-on and knee strike, N·m·s (0 otherwise).
     pub knee_impulse: f64,
     /// Ground impulse at the new stance foot at a heel strike (world frame), N·s (0 otherwise).
     pub impulse: [f64; 2],
@@ -869,7 +869,7 @@ impl<C: KneedController> KneedHybrid<C> {
         }
     }
 
-    /// Transition 3, the active knee lock-on: Eq. (41)'s map where `J_I dtheta = 0` → virtual compass at the
+    /// Transition 3, the active knee lock-on: Eq. 41's map where `J_I dtheta = 0` → virtual compass at the
     /// knee's current angle.
     fn lock_on(&mut self) -> Result<KneedEvent, KneedOutcome> {
         let (t, pre, work) = (self.point.t, self.point.x, self.point.work);

@@ -124,7 +124,7 @@ fn table1(phi: f64) -> CompassModel {
 }
 
 impl Scenario {
-    /// A built-in scenario of SPEC.md's table: `fig3`, `fig5`, `fig6`, `fig7`, `fig9`.
+    /// A built-in scenario of the paper (docs/scenarios.md): `fig3`, `fig5`, `fig6`, `fig7`, `fig9`.
     ///
     /// Initial states (the paper gives none but for the experiment): fig5 starts from the
     /// experiment's VIM state `theta = [-0.14, 0.14]`, `dtheta = [0.68, 0.62]`; the others from the

@@ -64,7 +64,7 @@ fn event_times_agree_with_a_much_finer_step() {
     }
 }
 
-/// fig5's hip torque of Eq. (17) is `(lambda - dtheta1 u⁻) / (dtheta1 - dtheta2)` with
+/// fig5's hip torque of Eq. 17 is `(lambda - dtheta1 u⁻) / (dtheta1 - dtheta2)` with
 /// `dtheta1 - dtheta2 ≈ 0.06 rad/s` just after impact: a stiff stretch where RK4's own error at
 /// 1 ms (≈1e-7 s on the strike time) dominates, not the event isolation. The strike time still
 /// converges at 4th order, and meets 1e-10 s from h = 0.1 ms.
@@ -108,7 +108,7 @@ fn controller_switches_are_located_inside_the_step() {
         .iter()
         .filter(|e| e.kind == EventKind::ControllerSwitch(0))
     {
-        // Eq. (19): lambda = dtheta1 u⁺.
+        // Eq. 19: lambda = dtheta1 u⁺.
         assert!((0.07 - e.pre.dtheta[0] * 0.15).abs() < 1e-12);
     }
 }

@@ -1,4 +1,4 @@
-//! The kneed biped's phase machine (Fig. 11) and the paper's claims for Fig. 12 (SPEC.md): the knee
+//! The kneed biped's phase machine (Fig. 11) and the paper's claims for Fig. 12 (docs/scenarios.md): the knee
 //! locks without loss, unlocks at `X_g = 0`, strikes, the compass phase ends in a heel strike, and
 //! the gait converges to a stable cycle. Plus the automaton's guarantees: events isolated inside the
 //! step, energy bookkeeping across every transition, and a clear outcome (never a hang) when the

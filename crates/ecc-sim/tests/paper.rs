@@ -1,4 +1,4 @@
-//! The paper's claims (SPEC.md), reproduced by the named scenarios. These are the acceptance tests
+//! The paper's claims (docs/scenarios.md), reproduced by the named scenarios. These are the acceptance tests
 //! of the physics: each number here is the paper's or follows from its text.
 
 use ecc_core::prelude::*;

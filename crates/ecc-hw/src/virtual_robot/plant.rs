@@ -3,7 +3,7 @@
 //!
 //! # Model
 //!
-//! - **Legs** — the compass-like biped of SPEC.md (Eq. 1, point masses, heel-strike map of
+//! - **Legs** — the compass-like biped of docs/conventions.md (Eq. 1, point masses, heel-strike map of
 //!   Eqs. 4–5), integrated by [`Hybrid`] with events located inside the substep; the slope `phi`
 //!   is part of the compass parameters and moves only the heel-strike surface.
 //! - **Feet as point masses** — a mass `m_f` at each ankle is folded into the leg it belongs to:

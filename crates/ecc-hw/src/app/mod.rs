@@ -34,7 +34,8 @@
 //! [walker]                     # gains, VIM, heel-strike detection (walker::WalkerConfig)
 //! lambda = 0.075
 //! [walker.safety]
-//! torque_max = [4.0, 2.0, 2.0]
+//! torque_max = [4.0, 2.0, 2.0]  # exactly three: hip, ankle_a, ankle_b
+//! watchdog_ms = 25.0           # a joint silent this long (loop periods in which it was asked) stops
 //!
 //! [realtime]                   # the loop thread only; on by default, `--no-rt` = enabled = false
 //! enabled = true
@@ -46,6 +47,7 @@
 //! mismatch = 0.10              # default here 0.10 (the robot's own default is 0)
 //! bus = "slcan"                # or "dynamixel": the same plant behind three X-series servos
 //! fifo_priority = 90           # its threads: above the loop's when permitted (0: SCHED_OTHER)
+//! output_queue = 1024          # answers waiting for their due time; beyond it the oldest is dropped
 //! [virtual_robot.faults]       # seeded fault injection (virtual_robot::faults)
 //! ```
 //!

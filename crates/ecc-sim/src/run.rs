@@ -347,20 +347,10 @@ pub fn simulate_with_progress<C: Controller>(
     x0: &CompassState,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<SimResult, ParamError> {
-    let mut rec = Recorder::for_config(cfg);
-    let end = run_observed(
-        model,
-        cfg,
-        ctrl,
-        x0,
-        &mut Reporting {
-            rec: &mut rec,
-            report: |p: &Progress| {
-                progress(*p);
-                Flow::Continue
-            },
-        },
-    )?;
+    let (rec, end) = record_reporting(model, cfg, ctrl, x0, |p: &Progress| {
+        progress(*p);
+        Flow::Continue
+    })?;
     Ok(rec.into_result(end))
 }
 
@@ -376,6 +366,25 @@ pub fn simulate_interruptible<C: Controller>(
     x0: &CompassState,
     interrupted: &mut dyn FnMut() -> bool,
 ) -> Result<Option<SimResult>, ParamError> {
+    let (rec, end) = record_reporting(model, cfg, ctrl, x0, |_: &Progress| {
+        if interrupted() {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        }
+    })?;
+    Ok((!end.stopped).then(|| rec.into_result(end)))
+}
+
+/// The run with everything kept in a [`Recorder`] and each progress report handed to `report`,
+/// which may stop it: what [`simulate_with_progress`] and [`simulate_interruptible`] share.
+fn record_reporting<C: Controller>(
+    model: &CompassModel,
+    cfg: &SimConfig,
+    ctrl: C,
+    x0: &CompassState,
+    report: impl FnMut(&Progress) -> Flow,
+) -> Result<(Recorder, RunEnd), ParamError> {
     let mut rec = Recorder::for_config(cfg);
     let end = run_observed(
         model,
@@ -384,16 +393,10 @@ pub fn simulate_interruptible<C: Controller>(
         x0,
         &mut Reporting {
             rec: &mut rec,
-            report: |_: &Progress| {
-                if interrupted() {
-                    Flow::Stop
-                } else {
-                    Flow::Continue
-                }
-            },
+            report,
         },
     )?;
-    Ok((!end.stopped).then(|| rec.into_result(end)))
+    Ok((rec, end))
 }
 
 /// The run loop: simulates from `(t0 = 0, x0)` until the duration, the step limit, a fall, an

@@ -502,6 +502,10 @@ struct TestBus {
     motors: SimMotors,
     /// Transmits to these CAN ids fail with this kind.
     fail: Option<(u16, ErrorKind)>,
+    /// Frames that arrive only after `rx` has been found empty this many times (replies
+    /// still on their way).
+    trailing: VecDeque<CanFrame>,
+    trailing_after: u32,
 }
 
 impl TestBus {
@@ -541,7 +545,16 @@ impl Can for TestBus {
     }
 
     fn receive(&mut self) -> nb::Result<CanFrame, TestError> {
-        self.rx.pop_front().ok_or(nb::Error::WouldBlock)
+        if let Some(f) = self.rx.pop_front() {
+            return Ok(f);
+        }
+        if !self.trailing.is_empty() {
+            if self.trailing_after == 0 {
+                return Ok(self.trailing.pop_front().unwrap());
+            }
+            self.trailing_after -= 1;
+        }
+        Err(nb::Error::WouldBlock)
     }
 }
 
@@ -697,6 +710,22 @@ fn mit_replies_map_through_direction_and_offset() {
     assert_eq!(a.read(&mut out).unwrap(), Fresh(0b111));
     assert_eq!(out[0].fault, Some(1));
     assert_eq!(a.stats().faults, 1);
+}
+
+/// The safe stop's wait ends on each motor's first answer; the replies still on their way (a
+/// damaged one here, arriving after two empty polls) are read too, so that none is left
+/// uncounted when the program ends.
+#[test]
+fn mit_disable_reads_the_replies_still_on_their_way() {
+    let mut a = driver(TestBus::three());
+    a.enable().unwrap();
+    a.bus_mut()
+        .trailing
+        .extend([std_frame(HOST, &[1, 2, 3]), std_frame(HOST, &[])]);
+    a.bus_mut().trailing_after = 2;
+    a.disable().unwrap();
+    assert_eq!(a.stats().malformed, 2, "{:?}", a.stats());
+    assert!(a.bus().trailing.is_empty());
 }
 
 #[test]

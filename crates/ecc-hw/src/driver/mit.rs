@@ -53,6 +53,12 @@ pub const MAX_MOTORS: usize = 32;
 /// Sleep between empty polls while waiting for replies.
 const REPLY_POLL: Duration = Duration::from_micros(200);
 
+/// How long the bus must stay silent after the safe stop's last reply before the driver stops
+/// reading: each motor answers every frame (the loop's last command, the zero torque and the
+/// exit frame), and the first answer that ends [`Actuators::disable`]'s wait need not be the
+/// last one on its way. A reply left unread is a fault left uncounted.
+const SETTLE_QUIET: Duration = Duration::from_millis(1);
+
 /// Which way a motor turns relative to its joint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum Direction {
@@ -510,6 +516,30 @@ where
         Ok(asked)
     }
 
+    /// Reads until the bus has been silent for [`SETTLE_QUIET`], for at most
+    /// [`MitConfig::reply_timeout`]: the replies still on their way after a wait ended on the
+    /// first answer of each motor.
+    fn settle(&mut self) -> Result<(), MitError<B::Error>> {
+        let start = Instant::now();
+        let mut last = start;
+        loop {
+            match self.bus.receive() {
+                Ok(frame) => {
+                    self.accept(&frame);
+                    last = Instant::now();
+                }
+                Err(nb::Error::WouldBlock) => {
+                    let now = Instant::now();
+                    if now - last >= SETTLE_QUIET || now - start >= self.reply_timeout {
+                        return Ok(());
+                    }
+                    thread::sleep(REPLY_POLL);
+                }
+                Err(nb::Error::Other(source)) => return Err(MitError::Bus { motor: None, source }),
+            }
+        }
+    }
+
     /// Takes every frame now on the bus (at most `max_frames_per_read`) into `pending`.
     fn drain(&mut self) -> Result<(), MitError<B::Error>> {
         for _ in 0..self.max_frames_per_read {
@@ -658,7 +688,8 @@ where
     }
 
     /// Sends zero torque to every motor, then exit-motor-mode to every motor, whatever fails
-    /// on the way, and waits for every motor to have replied (to either frame).
+    /// on the way, waits for every motor to have replied (to either frame), then reads on until
+    /// the bus is silent (1 ms), so that no reply of the stop is left unread and uncounted.
     ///
     /// # Errors
     ///
@@ -694,6 +725,9 @@ where
             }
         }
         let waited = self.await_replies(reached, SpecialCommand::ExitMotorMode);
+        if let Err(e) = self.settle() {
+            first_error.get_or_insert(e);
+        }
         match (first_error, waited) {
             (Some(e), _) | (None, Err(e)) => Err(e),
             (None, Ok(_)) => Ok(()),

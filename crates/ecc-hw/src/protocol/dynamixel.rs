@@ -28,7 +28,12 @@
 //! and computes the CRC over the stuffed bytes. The receiver checks the CRC, then removes the
 //! inserted bytes. [`PacketWriter`] stuffs as it writes; [`PacketParser`] unstuffs in place.
 //! The receiving side is lenient, as the SDK is: an `FF FF FD` followed by anything but `FD`
-//! (a sender that did not stuff) keeps the byte.
+//! (a sender that did not stuff) keeps the byte. A whole header `FF FF FD 00` inside the
+//! instruction and parameters is another matter: no sender that stuffs can produce it, and it
+//! is what a packet cut short looks like when its length field runs on into the next packet.
+//! Such a packet is dropped ([`ParseError::RunsIntoHeader`]) before its CRC is looked at, since
+//! the CRC of the merged bytes passes once in 65 536 and would hand out a reading made of two
+//! packets. The SDK accepts it; a controller must not.
 //!
 //! # Sides
 //!
@@ -700,6 +705,14 @@ pub enum ParseError {
         /// The length field.
         length: u16,
     },
+    /// A packet whose instruction and parameters hold a whole header: it was cut short and its
+    /// length field ran on into the next packet (see the module docs).
+    RunsIntoHeader {
+        /// The id field as received.
+        id: u8,
+        /// The length field.
+        length: u16,
+    },
 }
 
 impl fmt::Display for ParseError {
@@ -714,6 +727,10 @@ impl fmt::Display for ParseError {
                 "packet from id {id}: CRC {received:#06x} received, {computed:#06x} computed"
             ),
             Self::BadLength { length } => write!(f, "packet length {length} is impossible here"),
+            Self::RunsIntoHeader { id, length } => write!(
+                f,
+                "packet from id {id}: its length {length} runs into the next packet's header"
+            ),
         }
     }
 }
@@ -727,7 +744,8 @@ pub struct ParserStats {
     pub packets: u64,
     /// Packets dropped for their CRC.
     pub crc_errors: u64,
-    /// Headers dropped for their length field.
+    /// Headers dropped for their length field: impossible, or running into the next packet
+    /// ([`ParseError::RunsIntoHeader`]).
     pub bad_lengths: u64,
     /// Bytes skipped while looking for a header (between packets, inside dropped ones).
     pub garbage_bytes: u64,
@@ -874,6 +892,14 @@ impl<const N: usize> PacketParser<N> {
         }
         if self.len < total {
             return None;
+        }
+        // A stuffed body never holds a whole header; one that does is two packets.
+        if self.buf[7..total - 2].windows(4).any(|w| w == HEADER) {
+            let id = self.buf[4];
+            self.stats.bad_lengths += 1;
+            self.end_run(true);
+            self.skip(1, true);
+            return Some(Err(ParseError::RunsIntoHeader { id, length }));
         }
         let computed = crc16(&self.buf[..total - 2]);
         let received = u16::from_le_bytes([self.buf[total - 2], self.buf[total - 1]]);
@@ -1265,6 +1291,64 @@ mod tests {
         let (ok, errors) = parse_all(&s);
         assert_eq!(ok.iter().map(|p| p.0).collect::<Vec<_>>(), [2]);
         assert_eq!(errors.len(), 1);
+    }
+
+    /// A packet cut short whose length field runs on into the next packet, with the next
+    /// packet's bytes chosen so that the merged bytes pass the CRC (what happens by chance once
+    /// in 65 536): it is refused for the header inside it, and the next packet survives.
+    #[test]
+    fn a_cut_packet_running_into_the_next_is_refused_even_when_its_crc_passes() {
+        let a = status(1, 0, &[7; 20]);
+        let n = a.len();
+        let cut = 10;
+        let mut data_b = [9u8; 20];
+        // The merged packet's CRC bytes are B's bytes at n - 2 - cut and n - 1 - cut, which lie
+        // in B's data (9 bytes of header, id, length, instruction and error come first), and
+        // the CRC is over bytes that come before them.
+        let at = n - 2 - cut - 9;
+        let probe = {
+            let mut m = a[..cut].to_vec();
+            m.extend(&status(2, 0, &data_b));
+            m
+        };
+        let crc = crc16(&probe[..n - 2]).to_le_bytes();
+        data_b[at..at + 2].copy_from_slice(&crc);
+        let b = status(2, 0, &data_b);
+        let mut stream = a[..cut].to_vec();
+        stream.extend(&b);
+        assert_eq!(
+            crc16(&stream[..n - 2]).to_le_bytes(),
+            [stream[n - 2], stream[n - 1]],
+            "the merged bytes pass the CRC"
+        );
+        let mut p = PacketParser::<256>::new();
+        p.push(&stream);
+        let mut got = Vec::new();
+        while let Some(r) = p.next_packet() {
+            got.push(r.map(|pk| (pk.id, pk.params.to_vec())));
+        }
+        assert_eq!(
+            got,
+            [
+                Err(ParseError::RunsIntoHeader {
+                    id: 1,
+                    length: u16::from_le_bytes([a[5], a[6]])
+                }),
+                Ok((2, [&[0u8][..], &data_b[..]].concat())),
+            ]
+        );
+        // The cut packet is one loss on the counters, as a CRC error would be.
+        let st = p.stats();
+        assert_eq!(
+            (st.packets, st.bad_lengths, st.crc_errors, st.resyncs),
+            (1, 1, 0, 0)
+        );
+        // A stuffed header-like run in the data is not a header: the packet is kept.
+        let c = status(3, 0, &[0xFF, 0xFF, 0xFD, 0x00, 1]);
+        let mut q = PacketParser::<64>::new();
+        q.push(&c);
+        let pk = q.next_packet().unwrap().unwrap();
+        assert_eq!(pk.params, [0, 0xFF, 0xFF, 0xFD, 0x00, 1]);
     }
 
     #[test]

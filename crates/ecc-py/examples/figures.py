@@ -19,11 +19,15 @@ Usage::
     python crates/ecc-py/examples/figures.py [--out figures/] [--sweep-steps 21] [--duration S]
 
 Needs the installed ``ecc`` package, numpy and matplotlib; draws with the headless Agg backend.
+Each PNG is written by ``ecc.write_file``, the package's output rule: atomically for a new name
+or a regular file, through for a device or FIFO, never replacing either. A directory where a PNG
+should go, or an ``--out`` that is not a directory, is refused before anything runs (exit 2).
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import sys
 from pathlib import Path
 from typing import Any, Sequence
@@ -70,13 +74,20 @@ def torques(ax: Any, r: ecc.SimResult, title: str) -> None:
     panel(ax, r, [r.u[:, 0], r.u[:, 1]], [r"$u_1$ (ankle)", r"$u_2$ (hip)"], "torque [N m]", title)
 
 
+def save(fig: Any, path: Path) -> None:
+    """Renders `fig` as PNG in memory and writes it by the package's output rule."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=130)
+    plt.close(fig)
+    ecc.write_file(path, buf.getvalue())
+    print(f"wrote {path}")
+
+
 def finish(fig: Any, axes: Sequence[Any], title: str, path: Path) -> None:
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(title, fontsize=11)
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    print(f"wrote {path}")
+    save(fig, path)
 
 
 def fig3(out: Path, duration: float | None) -> None:
@@ -130,10 +141,7 @@ def fig9(out: Path, steps: int) -> None:
     ax.legend()
     ax.set_title(r"Fig. 9: energy feedback, $E_0$ = 21.8575 J", fontsize=11)
     fig.tight_layout()
-    path = out / "fig9.png"
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    print(f"wrote {path}")
+    save(fig, out / "fig9.png")
 
 
 def limit_cycle(out: Path) -> None:
@@ -165,10 +173,7 @@ def limit_cycle(out: Path) -> None:
     ax[1].set_title(f"energy after impact; |multipliers| = {ev}", fontsize=10, loc="left")
     fig.suptitle(r"Fig. 7 gait: ECC ($\lambda$ = 0.34 J/s, $\mu$ = 10) — the limit cycle", fontsize=11)
     fig.tight_layout()
-    path = out / "limit_cycle.png"
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    print(f"wrote {path}")
+    save(fig, out / "limit_cycle.png")
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -185,6 +190,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     if a.sweep_steps < 1:
         sys.exit("error: --sweep-steps must be at least 1")
     out = Path(a.out)
+    if out.exists() and not out.is_dir():
+        print(f"error: --out `{out}` exists and is not a directory", file=sys.stderr)
+        sys.exit(2)
+    for f in figs:
+        if (out / f"{f}.png").is_dir():
+            print(f"error: output `{out / f'{f}.png'}` is a directory", file=sys.stderr)
+            sys.exit(2)
     out.mkdir(parents=True, exist_ok=True)
     for f in figs:
         if f == "fig3":

@@ -3,7 +3,7 @@
 //! Every computation releases the GIL.
 
 use crate::control::PyController;
-use crate::convert::{array1, out_rows, rows, ArrayIn, IntArg, DTHETA, THETA};
+use crate::convert::{array1, float, out_rows, rows, ArrayIn, IntArg, DTHETA, THETA};
 use crate::errors::{Error, Result};
 use crate::interrupt::detach_polling;
 use crate::model::PyCompassModel;
@@ -67,7 +67,12 @@ impl PyPoincareConfig {
     #[new]
     #[pyo3(signature = (sim = None, *, fd_step = 1e-6, tol = 1e-11, max_iter = IntArg::of(30)))]
     #[pyo3(text_signature = "(sim=None, *, fd_step=1e-06, tol=1e-11, max_iter=30)")]
-    fn new(sim: Option<PySimConfig>, fd_step: f64, tol: f64, max_iter: IntArg) -> Result<Self> {
+    fn new(
+        sim: Option<PySimConfig>,
+        #[pyo3(from_py_with = float)] fd_step: f64,
+        #[pyo3(from_py_with = float)] tol: f64,
+        max_iter: IntArg,
+    ) -> Result<Self> {
         let max_iter = max_iter.to_u32("max_iter")?;
         let c = PoincareConfig {
             sim: sim.map(|s| s.inner).unwrap_or(PoincareConfig::default().sim),
@@ -292,7 +297,11 @@ impl PyFixedPoint {
     /// (m/s) that count as walking; `reason` is `None` when walking.
     // The defaults are `GaitCriteria::default()`'s, as literals so that the signature shows them.
     #[pyo3(signature = (*, min_step_length = 0.01, min_speed = 0.01))]
-    fn walking_verdict(&self, min_step_length: f64, min_speed: f64) -> Result<(bool, Option<String>)> {
+    fn walking_verdict(
+        &self,
+        #[pyo3(from_py_with = float)] min_step_length: f64,
+        #[pyo3(from_py_with = float)] min_speed: f64,
+    ) -> Result<(bool, Option<String>)> {
         for (name, v) in [("min_step_length", min_step_length), ("min_speed", min_speed)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::Value(format!(
@@ -392,7 +401,7 @@ pub fn jacobian(
     model: &Bound<'_, PyAny>,
     controller: PyRef<'_, PyController>,
     x: ArrayIn<'_>,
-    d: f64,
+    #[pyo3(from_py_with = float)] d: f64,
     config: Option<PySimConfig>,
 ) -> Result<Py<PyAny>> {
     let (m, c, cfg) = model_args(model, &controller, config)?;

@@ -1,7 +1,7 @@
 //! The controllers of ecc-core: one Python class each, all subclasses of `Controller`, which
 //! holds the [`AnyController`] and carries the methods of the [`Controller`] trait.
 
-use crate::convert::{broadcast, out_rows, rows, state, times, ArrayIn, DTHETA, THETA};
+use crate::convert::{broadcast, float, float_or_none, out_rows, rows, state, times, ArrayIn, DTHETA, THETA};
 use crate::errors::{Error, Result};
 use crate::model::PyCompassModel;
 use ecc_core::control::{
@@ -59,7 +59,11 @@ pub struct PyLimits {
 impl PyLimits {
     #[new]
     #[pyo3(signature = (u1_max = 100.0, u2_max = 100.0, denom_min = 1e-6))]
-    fn new(u1_max: f64, u2_max: f64, denom_min: f64) -> Result<Self> {
+    fn new(
+        #[pyo3(from_py_with = float)] u1_max: f64,
+        #[pyo3(from_py_with = float)] u2_max: f64,
+        #[pyo3(from_py_with = float)] denom_min: f64,
+    ) -> Result<Self> {
         Ok(Self {
             inner: Limits::new(u1_max, u2_max, denom_min)?,
         })
@@ -302,7 +306,7 @@ impl PyController {
         model: PyRef<'_, PyCompassModel>,
         theta: ArrayIn<'_>,
         dtheta: ArrayIn<'_>,
-        t: f64,
+        #[pyo3(from_py_with = float)] t: f64,
     ) -> Result<()> {
         let x = one_state(&theta, &dtheta)?;
         self.inner.begin_step(&model.inner, finite_t(t)?, &x);
@@ -317,7 +321,7 @@ impl PyController {
         model: PyRef<'_, PyCompassModel>,
         theta: ArrayIn<'_>,
         dtheta: ArrayIn<'_>,
-        t: f64,
+        #[pyo3(from_py_with = float)] t: f64,
     ) -> Result<Vec<Option<f64>>> {
         let x = one_state(&theta, &dtheta)?;
         Ok(self
@@ -334,7 +338,7 @@ impl PyController {
         theta: ArrayIn<'_>,
         dtheta: ArrayIn<'_>,
         which: usize,
-        t: f64,
+        #[pyo3(from_py_with = float)] t: f64,
     ) -> Result<()> {
         let x = one_state(&theta, &dtheta)?;
         if which >= ecc_core::control::MAX_SURFACES {
@@ -355,7 +359,7 @@ impl PyController {
         model: PyRef<'_, PyCompassModel>,
         theta: ArrayIn<'_>,
         dtheta: ArrayIn<'_>,
-        t: f64,
+        #[pyo3(from_py_with = float)] t: f64,
     ) -> Result<usize> {
         let x = one_state(&theta, &dtheta)?;
         Ok(self.inner.poll_switches(&model.inner, finite_t(t)?, &x))
@@ -451,7 +455,10 @@ pub struct PyVirtualGravity;
 impl PyVirtualGravity {
     #[new]
     #[pyo3(signature = (phi, *, limits = None))]
-    fn new(phi: f64, limits: Option<PyLimits>) -> Result<PyClassInitializer<Self>> {
+    fn new(
+        #[pyo3(from_py_with = float)] phi: f64,
+        limits: Option<PyLimits>,
+    ) -> Result<PyClassInitializer<Self>> {
         let c = VirtualGravity::new(phi)?.with_limits(limits_or_default(limits));
         Ok(sub(AnyController::VirtualGravity(c)).add_subclass(PyVirtualGravity))
     }
@@ -471,7 +478,11 @@ pub struct PyEccRatio;
 impl PyEccRatio {
     #[new]
     #[pyo3(signature = (lambda_, mu, *, limits = None))]
-    fn new(lambda_: f64, mu: f64, limits: Option<PyLimits>) -> Result<PyClassInitializer<Self>> {
+    fn new(
+        #[pyo3(from_py_with = float)] lambda_: f64,
+        #[pyo3(from_py_with = float)] mu: f64,
+        limits: Option<PyLimits>,
+    ) -> Result<PyClassInitializer<Self>> {
         let c = EccRatio::new(lambda_, mu)?.with_limits(limits_or_default(limits));
         Ok(sub(AnyController::EccRatio(c)).add_subclass(PyEccRatio))
     }
@@ -497,9 +508,9 @@ impl PyEnergyTracking {
     #[new]
     #[pyo3(signature = (lambda_etc, mu, e_star, *, limits = None))]
     fn new(
-        lambda_etc: f64,
-        mu: f64,
-        e_star: f64,
+        #[pyo3(from_py_with = float)] lambda_etc: f64,
+        #[pyo3(from_py_with = float)] mu: f64,
+        #[pyo3(from_py_with = float)] e_star: f64,
         limits: Option<PyLimits>,
     ) -> Result<PyClassInitializer<Self>> {
         let c = EnergyTracking::new(lambda_etc, mu, e_star)?.with_limits(limits_or_default(limits));
@@ -533,10 +544,10 @@ impl PyEnergyFeedback {
     #[new]
     #[pyo3(signature = (lambda_, mu, zeta, e0, *, limits = None))]
     fn new(
-        lambda_: f64,
-        mu: f64,
-        zeta: f64,
-        e0: f64,
+        #[pyo3(from_py_with = float)] lambda_: f64,
+        #[pyo3(from_py_with = float)] mu: f64,
+        #[pyo3(from_py_with = float)] zeta: f64,
+        #[pyo3(from_py_with = float)] e0: f64,
         limits: Option<PyLimits>,
     ) -> Result<PyClassInitializer<Self>> {
         let c = EnergyFeedback::new(lambda_, mu, zeta, e0)?.with_limits(limits_or_default(limits));
@@ -563,7 +574,7 @@ impl PyEnergyFeedback {
         Ok(law!(slf, EnergyFeedback)?.gains().3)
     }
     /// The reference energy `E_d` at time `t` (Eq. 33), J, from the current step's start.
-    fn reference_energy(slf: PyRef<'_, Self>, t: f64) -> Result<f64> {
+    fn reference_energy(slf: PyRef<'_, Self>, #[pyo3(from_py_with = float)] t: f64) -> Result<f64> {
         Ok(law!(slf, EnergyFeedback)?.reference_energy(finite_t(t)?))
     }
 }
@@ -580,12 +591,12 @@ impl PyEccZmp {
     #[new]
     #[pyo3(signature = (lambda_, u_plus, u_minus, psi, *, ankle_rule = "power", t_switch = None, limits = None))]
     fn new(
-        lambda_: f64,
-        u_plus: f64,
-        u_minus: f64,
-        psi: f64,
+        #[pyo3(from_py_with = float)] lambda_: f64,
+        #[pyo3(from_py_with = float)] u_plus: f64,
+        #[pyo3(from_py_with = float)] u_minus: f64,
+        #[pyo3(from_py_with = float)] psi: f64,
         ankle_rule: &str,
-        t_switch: Option<f64>,
+        #[pyo3(from_py_with = float_or_none)] t_switch: Option<f64>,
         limits: Option<PyLimits>,
     ) -> Result<PyClassInitializer<Self>> {
         let rule = match (ankle_rule, t_switch) {

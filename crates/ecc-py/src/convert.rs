@@ -17,6 +17,42 @@ use pyo3::IntoPyObjectExt;
 /// Any array-like of floats (lists and integer arrays are converted).
 pub type ArrayIn<'py> = PyArrayLikeDyn<'py, f64, AllowTypeChange>;
 
+/// A float argument (`#[pyo3(from_py_with = float)]`): whatever pyo3's `f64` takes (floats,
+/// ints, objects with `__float__`), except that an int beyond the float range is ±inf instead of
+/// a bare `OverflowError`. The argument's own check then refuses it by name ("`duration` = inf:
+/// must be a finite number"), as it refuses `float("inf")`; where inf is meaningful (a limit),
+/// such an int means it.
+///
+/// # Errors
+/// pyo3's `TypeError` for what is not a number.
+pub fn float(obj: &Bound<'_, PyAny>) -> PyResult<f64> {
+    use pyo3::exceptions::PyOverflowError;
+    use pyo3::types::PyInt;
+    match obj.extract::<f64>() {
+        Ok(v) => Ok(v),
+        Err(e) if obj.is_instance_of::<PyInt>() && e.is_instance_of::<PyOverflowError>(obj.py()) => {
+            Ok(if obj.lt(0)? {
+                f64::NEG_INFINITY
+            } else {
+                f64::INFINITY
+            })
+        }
+        Err(e) => Err(e),
+    }
+}
+
+/// [`float`] for an optional argument (`None` stays `None`).
+///
+/// # Errors
+/// As [`float`].
+pub fn float_or_none(obj: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
+    if obj.is_none() {
+        Ok(None)
+    } else {
+        float(obj).map(Some)
+    }
+}
+
 /// Rows of width `W` read from an array-like.
 #[derive(Debug, Clone)]
 pub struct Rows<const W: usize> {

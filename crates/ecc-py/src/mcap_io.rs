@@ -5,7 +5,7 @@
 
 use crate::control::controller_repr;
 use crate::convert::IntArg;
-use crate::convert::{array2, freeze};
+use crate::convert::{array2, float_or_none, freeze};
 use crate::errors::{read_io_error, Error, Result};
 use crate::interrupt::detach_polling;
 use crate::sim::{apply_overrides, fspath, scenario_arg, PyOutcome, PySimConfig, PySimResult};
@@ -125,8 +125,8 @@ pub fn simulate_to_file(
     scenario: &Bound<'_, PyAny>,
     path: &Bound<'_, PyAny>,
     config: Option<PySimConfig>,
-    duration: Option<f64>,
-    h: Option<f64>,
+    #[pyo3(from_py_with = float_or_none)] duration: Option<f64>,
+    #[pyo3(from_py_with = float_or_none)] h: Option<f64>,
     max_steps: Option<IntArg>,
     record_every: Option<IntArg>,
     name: Option<&str>,
@@ -191,6 +191,36 @@ pub fn simulate_to_file(
         Ok(end.outcome)
     })??;
     Ok(PyOutcome::from(end))
+}
+
+/// Writes `data` (bytes) to `path` by the rule every writer of the package follows: the path is
+/// checked first (a directory or a missing directory raises `IsADirectoryError` /
+/// `FileNotFoundError`); a new name or a regular file is written atomically (a temporary file in
+/// the same directory, synced, renamed over `path`: a reader sees the old file or the new one,
+/// never half of one); a character device or FIFO is written through, never replaced. For the
+/// figures a script draws: `fig.savefig(buf := io.BytesIO(), format="png")`, then
+/// `write_file(path, buf.getvalue())`. Waiting for a FIFO's reader answers Ctrl-C.
+#[pyfunction]
+#[pyo3(signature = (path, data, /))]
+pub fn write_file(py: Python<'_>, path: &Bound<'_, PyAny>, data: &[u8]) -> Result<()> {
+    use std::io::Write;
+    let path = fspath(path)?;
+    let out = OutputPath::check(Path::new(&path)).map_err(LogError::from)?;
+    let data = data.to_vec();
+    detach_polling(
+        py,
+        move |poll| -> std::result::Result<(), ecc_sim::output::OutputError> {
+            let mut f = out.create_interruptible(poll)?;
+            f.write_all(&data)
+                .map_err(|source| ecc_sim::output::OutputError::Io {
+                    op: "write",
+                    path: out.path().to_path_buf(),
+                    source,
+                })?;
+            f.commit()
+        },
+    )?
+    .map_err(|e| LogError::from(e).into())
 }
 
 /// `null` (a non-finite number in the log) as NaN.
@@ -450,5 +480,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(pyo3::wrap_pyfunction!(write_mcap, m)?)?;
     m.add_function(pyo3::wrap_pyfunction!(simulate_to_file, m)?)?;
     m.add_function(pyo3::wrap_pyfunction!(read_mcap, m)?)?;
+    m.add_function(pyo3::wrap_pyfunction!(write_file, m)?)?;
     Ok(())
 }

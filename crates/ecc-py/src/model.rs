@@ -2,8 +2,8 @@
 //! and numpy out. Every method is the ecc-core function of the same name evaluated row by row.
 
 use crate::convert::{
-    arr2, broadcast, mat2, out_bool, out_mats, out_rows, out_scalar, rows, state, ArrayIn, Rows, DDTHETA,
-    DTHETA, THETA, U,
+    arr2, broadcast, float, mat2, out_bool, out_mats, out_rows, out_scalar, rows, state, ArrayIn, Rows,
+    DDTHETA, DTHETA, THETA, U,
 };
 use crate::errors::{Error, Result};
 use crate::params::PyCompassParams;
@@ -144,7 +144,7 @@ impl PyCompassModel {
     }
 
     /// The same machine with gravity `g` replaced (must be positive and finite).
-    fn with_gravity(&self, g: f64) -> Result<Self> {
+    fn with_gravity(&self, #[pyo3(from_py_with = float)] g: f64) -> Result<Self> {
         Ok(Self {
             inner: self.inner.with_gravity(g)?,
         })
@@ -261,14 +261,24 @@ impl PyCompassModel {
     }
 
     /// Equivalent torques `[u1, u2]` of a horizontal gravity component `g_x` (m/s², toward +x).
-    fn horizontal_gravity_torques(&self, py: Python<'_>, theta: ArrayIn<'_>, g_x: f64) -> Result<Py<PyAny>> {
+    fn horizontal_gravity_torques(
+        &self,
+        py: Python<'_>,
+        theta: ArrayIn<'_>,
+        #[pyo3(from_py_with = float)] g_x: f64,
+    ) -> Result<Py<PyAny>> {
         let g_x = finite_scalar("g_x", g_x)?;
         let (v, b) = over_theta(&theta, |t| arr2(&self.inner.horizontal_gravity_torques(t, g_x)))?;
         Ok(out_rows(py, v, b)?)
     }
 
     /// The virtual-gravity equivalent torques of a slope `phi` (Fig. 2), N·m.
-    fn virtual_gravity_torques(&self, py: Python<'_>, theta: ArrayIn<'_>, phi: f64) -> Result<Py<PyAny>> {
+    fn virtual_gravity_torques(
+        &self,
+        py: Python<'_>,
+        theta: ArrayIn<'_>,
+        #[pyo3(from_py_with = float)] phi: f64,
+    ) -> Result<Py<PyAny>> {
         let phi = finite_scalar("phi", phi)?;
         let (v, b) = over_theta(&theta, |t| arr2(&self.inner.virtual_gravity_torques(t, phi)))?;
         Ok(out_rows(py, v, b)?)

@@ -1,5 +1,6 @@
 //! `CompassParams` and `ParamSpec`: the compass biped's physical parameters, validated.
 
+use crate::convert::{float, float_or_none};
 use crate::errors::Result;
 use ecc_core::params::{CompassParams, ParamSpec};
 use pyo3::prelude::*;
@@ -35,7 +36,15 @@ impl PyCompassParams {
 impl PyCompassParams {
     #[new]
     #[pyo3(signature = (m_h = 3.0, m = 0.4, a = 0.215, b = 0.465, l = None, g = 9.81, phi = 0.0))]
-    fn new(m_h: f64, m: f64, a: f64, b: f64, l: Option<f64>, g: f64, phi: f64) -> Result<Self> {
+    fn new(
+        #[pyo3(from_py_with = float)] m_h: f64,
+        #[pyo3(from_py_with = float)] m: f64,
+        #[pyo3(from_py_with = float)] a: f64,
+        #[pyo3(from_py_with = float)] b: f64,
+        #[pyo3(from_py_with = float_or_none)] l: Option<f64>,
+        #[pyo3(from_py_with = float)] g: f64,
+        #[pyo3(from_py_with = float)] phi: f64,
+    ) -> Result<Self> {
         Self::new_checked(CompassParams {
             m_h,
             m,
@@ -74,7 +83,7 @@ impl PyCompassParams {
     }
 
     /// The same machine on a slope `phi` (rad).
-    fn with_slope(&self, phi: f64) -> Result<Self> {
+    fn with_slope(&self, #[pyo3(from_py_with = float)] phi: f64) -> Result<Self> {
         Self::new_checked(self.inner.with_slope(phi))
     }
 
@@ -84,13 +93,13 @@ impl PyCompassParams {
     #[allow(clippy::too_many_arguments)]
     fn replace(
         &self,
-        m_h: Option<f64>,
-        m: Option<f64>,
-        a: Option<f64>,
-        b: Option<f64>,
-        l: Option<f64>,
-        g: Option<f64>,
-        phi: Option<f64>,
+        #[pyo3(from_py_with = float_or_none)] m_h: Option<f64>,
+        #[pyo3(from_py_with = float_or_none)] m: Option<f64>,
+        #[pyo3(from_py_with = float_or_none)] a: Option<f64>,
+        #[pyo3(from_py_with = float_or_none)] b: Option<f64>,
+        #[pyo3(from_py_with = float_or_none)] l: Option<f64>,
+        #[pyo3(from_py_with = float_or_none)] g: Option<f64>,
+        #[pyo3(from_py_with = float_or_none)] phi: Option<f64>,
     ) -> Result<Self> {
         let mut p = self.inner;
         for (k, v) in [

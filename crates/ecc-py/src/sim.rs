@@ -2,7 +2,9 @@
 //! `StepEvent`, `StepSummary`, `Outcome`). Runs release the GIL.
 
 use crate::control::{controller_object, controller_repr, PyController};
-use crate::convert::{array1, array2, freeze, rows, state, ArrayIn, IntArg, DTHETA, THETA};
+use crate::convert::{
+    array1, array2, float, float_or_none, freeze, rows, state, ArrayIn, IntArg, DTHETA, THETA,
+};
 use crate::errors::{Error, Result};
 use crate::model::PyCompassModel;
 use crate::params::PyCompassParams;
@@ -61,16 +63,16 @@ impl PySimConfig {
     )]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        h: f64,
-        duration: f64,
+        #[pyo3(from_py_with = float)] h: f64,
+        #[pyo3(from_py_with = float)] duration: f64,
         max_steps: Option<IntArg>,
         record_every: IntArg,
-        event_tol: f64,
+        #[pyo3(from_py_with = float)] event_tol: f64,
         max_events_per_step: IntArg,
-        hip_height_min: f64,
+        #[pyo3(from_py_with = float)] hip_height_min: f64,
         fall_backward: bool,
         lift_off: bool,
-        friction: Option<f64>,
+        #[pyo3(from_py_with = float_or_none)] friction: Option<f64>,
         impact_lift_off: bool,
     ) -> Result<Self> {
         Self::checked(SimConfig {
@@ -100,16 +102,16 @@ impl PySimConfig {
     #[allow(clippy::too_many_arguments)]
     fn replace(
         &self,
-        h: Option<f64>,
-        duration: Option<f64>,
+        #[pyo3(from_py_with = float_or_none)] h: Option<f64>,
+        #[pyo3(from_py_with = float_or_none)] duration: Option<f64>,
         max_steps: Option<IntArg>,
         record_every: Option<IntArg>,
-        event_tol: Option<f64>,
+        #[pyo3(from_py_with = float_or_none)] event_tol: Option<f64>,
         max_events_per_step: Option<IntArg>,
-        hip_height_min: Option<f64>,
+        #[pyo3(from_py_with = float_or_none)] hip_height_min: Option<f64>,
         fall_backward: Option<bool>,
         lift_off: Option<bool>,
-        friction: Option<f64>,
+        #[pyo3(from_py_with = float_or_none)] friction: Option<f64>,
         impact_lift_off: Option<bool>,
     ) -> Result<Self> {
         let mut c = self.inner;
@@ -324,7 +326,7 @@ impl PyScenario {
     /// The same scenario with one controller gain (`lambda`, `mu`, `zeta`, `e0`, `lambda_etc`,
     /// `e_star`, `u_plus`, `u_minus`, `psi`, `t_switch`, `phi_virtual`) or model parameter
     /// (`m_h`, `m`, `a`, `b`, `l`, `g`, `phi`) changed.
-    fn with_param(&self, name: &str, value: f64) -> Result<Self> {
+    fn with_param(&self, name: &str, #[pyo3(from_py_with = float)] value: f64) -> Result<Self> {
         Ok(Self {
             inner: self.inner.with_param(name, value)?,
         })
@@ -431,8 +433,8 @@ impl PyScenario {
         &self,
         py: Python<'_>,
         config: Option<PySimConfig>,
-        duration: Option<f64>,
-        h: Option<f64>,
+        #[pyo3(from_py_with = float_or_none)] duration: Option<f64>,
+        #[pyo3(from_py_with = float_or_none)] h: Option<f64>,
         max_steps: Option<IntArg>,
         record_every: Option<IntArg>,
     ) -> Result<PySimResult> {
@@ -592,8 +594,8 @@ pub fn simulate(
     theta0: Option<ArrayIn<'_>>,
     dtheta0: Option<ArrayIn<'_>>,
     config: Option<PySimConfig>,
-    duration: Option<f64>,
-    h: Option<f64>,
+    #[pyo3(from_py_with = float_or_none)] duration: Option<f64>,
+    #[pyo3(from_py_with = float_or_none)] h: Option<f64>,
     max_steps: Option<IntArg>,
     record_every: Option<IntArg>,
 ) -> Result<PySimResult> {

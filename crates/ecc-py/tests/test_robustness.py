@@ -204,6 +204,74 @@ def test_writers_refuse_directories_and_missing_directories_first(writer: str, t
     assert [f.name for f in tmp_path.iterdir()] == ["d"]
 
 
+def test_write_file_follows_the_output_rule(tmp_path: Path) -> None:
+    """`ecc.write_file`, what the figure scripts write their PNGs with: atomic for a regular
+    file, through for a device or FIFO, refused for a directory, nothing left behind."""
+    data = bytes(range(256)) * 1000
+    new = tmp_path / "new.bin"
+    ecc.write_file(new, data)
+    assert new.read_bytes() == data
+    # A regular file is replaced by a new inode (renamed over), whole.
+    old_ino = new.stat().st_ino
+    ecc.write_file(str(new), b"second")
+    assert new.read_bytes() == b"second" and new.stat().st_ino != old_ino
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got: list[bytes] = []
+    t = threading.Thread(target=lambda: got.append(fifo.read_bytes()))
+    t.start()
+    ecc.write_file(fifo, data)
+    t.join(30)
+    assert got == [data] and stat.S_ISFIFO(fifo.lstat().st_mode)
+    dev = _null_device(tmp_path)
+    if dev is not None:
+        ecc.write_file(dev, data)
+        assert stat.S_ISCHR(dev.lstat().st_mode), "the device was replaced"
+    (tmp_path / "d").mkdir()
+    with pytest.raises(IsADirectoryError, match="d"):
+        ecc.write_file(tmp_path / "d", data)
+    with pytest.raises(FileNotFoundError, match="nope"):
+        ecc.write_file(tmp_path / "nope" / "x.png", data)
+    with pytest.raises(TypeError):
+        ecc.write_file(tmp_path / "x.png", "not bytes")  # type: ignore[arg-type]
+    leftovers = sorted(f.name for f in tmp_path.iterdir())
+    assert leftovers == sorted(["new.bin", "pipe", "d"] + (["null"] if dev is not None else [])), leftovers
+
+
+@pytest.mark.parametrize("script", ["bindings", "cli"])
+def test_figure_scripts_refuse_bad_outputs_before_drawing(script: str, tmp_path: Path, request: pytest.FixtureRequest) -> None:
+    """Both figure scripts (through the bindings, and the repository's one through `ecc-sim`)
+    check `--out` and every PNG path first (exit 2, one `error:` line) and leave no temporary
+    file."""
+    here = Path(__file__).resolve()
+    if script == "bindings":
+        cmd = [sys.executable, str(here.parents[1] / "examples" / "figures.py")]
+    else:
+        bin_path = request.getfixturevalue("ecc_sim_bin")
+        cmd = [sys.executable, str(here.parents[3] / "examples" / "plot_figures.py"), "--bin", str(bin_path)]
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+
+    def run(*args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([*cmd, *args], capture_output=True, text=True, timeout=300, env=env)
+
+    not_dir = tmp_path / "file"
+    not_dir.write_text("keep")
+    p = run("--out", str(not_dir), "--only", "fig3")
+    assert p.returncode == 2 and p.stderr.startswith("error:") and "not a directory" in p.stderr, p.stderr
+    assert not_dir.read_text() == "keep"
+    out = tmp_path / "figs"
+    (out / "fig3.png").mkdir(parents=True)
+    p = run("--out", str(out), "--only", "fig5,fig3", "--duration", "0.5")
+    assert p.returncode == 2 and "fig3.png" in p.stderr and "directory" in p.stderr, p.stderr
+    assert sorted(f.name for f in out.iterdir()) == ["fig3.png"], "nothing drawn before the refusal"
+    (out / "fig3.png").rmdir()
+    p = run("--out", str(out), "--only", "fig3", "--duration", "0.5")
+    assert p.returncode == 0, p.stderr
+    png = (out / "fig3.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(f.name for f in out.iterdir()) == ["fig3.png"], "no temporary file left"
+
+
 # ---------------------------------------------------------------------------------------------
 # Messages
 
@@ -228,6 +296,34 @@ def test_out_of_range_integers_name_the_argument(name: str, call: Callable[[int]
     msg = str(e.value)
     assert f"`{name}`" in msg, msg
     assert len(msg) < 200, "a huge int is not echoed digit by digit"
+
+
+@pytest.mark.parametrize("value", [10**400, -(10**400)])
+@pytest.mark.parametrize(
+    ("name", "call"),
+    [
+        ("duration", lambda v: ecc.simulate("fig7", duration=v)),
+        ("h", lambda v: ecc.simulate("fig7", h=v)),
+        ("duration", lambda v: ecc.Scenario.named("fig7").simulate(duration=v)),
+        ("duration", lambda v: ecc.simulate_to_file("fig7", "/nonexistent/x.mcap", duration=v)),
+        ("duration", lambda v: ecc.SimConfig(duration=v)),
+        ("event_tol", lambda v: ecc.SimConfig().replace(event_tol=v)),
+        ("m_h", lambda v: ecc.CompassParams(m_h=v)),
+        ("phi", lambda v: ecc.CompassParams.table1().with_slope(v)),
+        ("a", lambda v: ecc.CompassParams.table1().replace(a=v)),
+        ("lambda", lambda v: ecc.EccRatio(v, 4.0)),
+        ("zeta", lambda v: ecc.Scenario.named("fig9").with_param("zeta", v)),
+        ("tol", lambda v: ecc.PoincareConfig(tol=v)),
+    ],
+)
+def test_huge_ints_for_float_arguments_name_the_argument(name: str, call: Callable[[int], Any], value: int) -> None:
+    """An int beyond the float range is refused by the argument's own check, as inf is, by name
+    (not with a bare `OverflowError: int too large to convert to float`)."""
+    with pytest.raises(ValueError) as e:
+        call(value)
+    msg = str(e.value)
+    assert name in msg, msg
+    assert len(msg) < 300, msg
 
 
 def test_too_long_a_warmup_blames_warmup_not_duration() -> None:

@@ -65,6 +65,7 @@ from ecc._ecc import (
     state_from_section,
     status_text,
     sweep,
+    write_file,
     write_mcap,
     zmp,
 )
@@ -117,6 +118,7 @@ __all__ = [
     "state_from_section",
     "status_text",
     "sweep",
+    "write_file",
     "write_mcap",
     "zmp",
 ]

@@ -69,6 +69,7 @@ __all__ = [
     "state_from_section",
     "status_text",
     "sweep",
+    "write_file",
     "write_mcap",
     "zmp",
 ]
@@ -835,3 +836,4 @@ def simulate_to_file(
     compress: bool = True,
 ) -> Outcome: ...
 def read_mcap(path: _Path) -> McapLog: ...
+def write_file(path: _Path, data: bytes, /) -> None: ...

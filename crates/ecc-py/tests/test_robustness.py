@@ -427,7 +427,7 @@ def test_random_arguments_raise_documented_exceptions_only(tmp_path: Path) -> No
         return g.choice(valid) if g.random() < 0.67 else g.choice(hostile)
 
     ints_bad: list[Any] = [-1, 2**31, 2**64, 10**30, 1.5, "3", True]
-    floats_bad: list[Any] = [-1.0, math.nan, math.inf, 1e308, 1e-300, "x"]
+    floats_bad: list[Any] = [-1.0, math.nan, math.inf, 1e308, 1e-300, "x", 10**400, -(10**400)]
     paths_bad: list[Any] = [tmp_path, tmp_path / "nope" / "x", "", 3]
     counts: dict[str, int] = {}
     for i in range(150):
@@ -443,7 +443,8 @@ def test_random_arguments_raise_documented_exceptions_only(tmp_path: Path) -> No
                                 config=ecc.PoincareConfig(max_iter=pick([3, 5], [0, -1]),
                                                           tol=pick([1e-9], [0.0, math.nan])))
             elif kind == 3:
-                ecc.sweep("fig9", pick(["zeta", "mu"], ["nope", ""]), [pick([0.5, 2.0], floats_bad)],
+                # An array-like is numpy's to convert: its OverflowError for 10**400 is numpy's.
+                ecc.sweep("fig9", pick(["zeta", "mu"], ["nope", ""]), [pick([0.5, 2.0], floats_bad[:6])],
                           warmup=pick([0, 2], ints_bad))
             elif kind == 4:
                 ecc.simulate_to_file("fig7", pick([tmp_path / "o.mcap"], paths_bad), duration=pick([0.2], [-1.0, math.nan]),

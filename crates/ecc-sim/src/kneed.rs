@@ -65,10 +65,12 @@ use crate::hybrid::SimConfig;
 use crate::log::schema::{
     line_type, FgColor, FgEntity, FgLine, FgPose, FgSceneUpdate, FgSphere, FgTime, FgVec3, Topic,
 };
-use crate::log::{write_log, LogError, LogMeta, LogOptions, WORLD_FRAME};
+use crate::log::{LogError, LogMeta, LogOptions, McapLogger, WORLD_FRAME};
+use crate::output::{OutputFile, OutputPath};
 use crate::poincare::{spectrum, FixedPoint, PoincareConfig, Return, SectionPoint};
 use crate::record::{FallReason, SimErrorKind};
 use crate::rk4::rk4_step_with_k1;
+use crate::run::{Flow, Progress, PROGRESS_EVERY};
 use ecc_core::contact::GroundReaction;
 use ecc_core::control::ControlOutput;
 use ecc_core::error::{check_finite, check_range, ParamError, ParamErrorKind};
@@ -77,7 +79,8 @@ use ecc_core::model::kneed::{KneedModel, KneedParams, KneedState};
 use ecc_core::state::CompassState;
 use nalgebra::{Matrix3, SVector, Vector2, Vector3};
 use serde_json::{json, Value};
-use std::io::{self, Write};
+use std::collections::VecDeque;
+use std::io::{self, Seek, Write};
 use std::path::Path;
 
 /// Augmented 3-link state `[theta1, theta2, theta3, dtheta1, dtheta2, dtheta3, W, W_abs]`.
@@ -997,21 +1000,114 @@ impl KneedTimeSeries {
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()
     }
-    fn push(&mut self, model: &KneedModel, p: &KneedPoint, phase: Phase, step: u32, foot: Vector2<f64>) {
+    /// Appends one sample.
+    #[inline]
+    pub fn push(&mut self, s: &KneedSample) {
+        self.t.push(s.t);
+        self.theta.push(s.theta);
+        self.dtheta.push(s.dtheta);
+        self.u.push(s.u);
+        self.energy.push(s.energy);
+        self.x_g.push(s.x_g);
+        self.clearance.push(s.clearance);
+        self.r_n.push(s.r_n);
+        self.r_t.push(s.r_t);
+        self.phase.push(s.phase);
+        self.status.push(s.status);
+        self.step.push(s.step);
+        self.stance_foot.push(s.stance_foot);
+    }
+    /// Sample `i` as a row; `None` when any column is shorter than `i + 1`.
+    pub fn get(&self, i: usize) -> Option<KneedSample> {
+        Some(KneedSample {
+            t: *self.t.get(i)?,
+            theta: *self.theta.get(i)?,
+            dtheta: *self.dtheta.get(i)?,
+            u: *self.u.get(i)?,
+            energy: *self.energy.get(i)?,
+            x_g: *self.x_g.get(i)?,
+            clearance: *self.clearance.get(i)?,
+            r_n: *self.r_n.get(i)?,
+            r_t: *self.r_t.get(i)?,
+            phase: *self.phase.get(i)?,
+            status: *self.status.get(i)?,
+            step: *self.step.get(i)?,
+            stance_foot: *self.stance_foot.get(i)?,
+        })
+    }
+    /// Whether every column has the same length.
+    pub fn is_consistent(&self) -> bool {
+        let n = self.t.len();
+        [
+            self.theta.len(),
+            self.dtheta.len(),
+            self.u.len(),
+            self.energy.len(),
+            self.x_g.len(),
+            self.clearance.len(),
+            self.r_n.len(),
+            self.r_t.len(),
+            self.phase.len(),
+            self.status.len(),
+            self.step.len(),
+            self.stance_foot.len(),
+        ]
+        .iter()
+        .all(|&m| m == n)
+    }
+}
+
+/// One recorded sample, as the run driver hands it to a [`KneedObserver`] (a row of
+/// [`KneedTimeSeries`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct KneedSample {
+    /// Time, s.
+    pub t: f64,
+    /// `[theta1, theta2, theta3]`, rad.
+    pub theta: [f64; 3],
+    /// `[dtheta1, dtheta2, dtheta3]`, rad/s.
+    pub dtheta: [f64; 3],
+    /// `[u1, u2]`, N·m.
+    pub u: [f64; 2],
+    /// Total energy `E` (3-link, zero potential at the stance foot), J.
+    pub energy: f64,
+    /// CoM's horizontal position from the stance foot `X_g`, m.
+    pub x_g: f64,
+    /// Swing-foot height above the surface, m.
+    pub clearance: f64,
+    /// Normal ground reaction `R_n`, N.
+    pub r_n: f64,
+    /// Tangential ground reaction `R_t`, N.
+    pub r_t: f64,
+    /// Fig. 11 phase number (2, 4, 6, 8).
+    pub phase: u8,
+    /// Controller status bits.
+    pub status: u8,
+    /// Heel strikes before this sample.
+    pub step: u32,
+    /// World position of the stance foot `(x, y)`, m.
+    pub stance_foot: [f64; 2],
+}
+
+impl KneedSample {
+    #[inline]
+    fn of(model: &KneedModel, p: &KneedPoint, phase: Phase, step: u32, foot: Vector2<f64>) -> Self {
         let x = &p.x;
-        self.t.push(p.t);
-        self.theta.push([x.theta[0], x.theta[1], x.theta[2]]);
-        self.dtheta.push([x.dtheta[0], x.dtheta[1], x.dtheta[2]]);
-        self.u.push([p.out.u[0], p.out.u[1]]);
-        self.energy.push(model.energy(x));
-        self.x_g.push(p.x_g);
-        self.clearance.push(p.clearance);
-        self.r_n.push(p.reaction.r_n);
-        self.r_t.push(p.reaction.r_t);
-        self.phase.push(phase.number());
-        self.status.push(p.out.status.bits());
-        self.step.push(step);
-        self.stance_foot.push([foot[0], foot[1]]);
+        Self {
+            t: p.t,
+            theta: [x.theta[0], x.theta[1], x.theta[2]],
+            dtheta: [x.dtheta[0], x.dtheta[1], x.dtheta[2]],
+            u: [p.out.u[0], p.out.u[1]],
+            energy: model.energy(x),
+            x_g: p.x_g,
+            clearance: p.clearance,
+            r_n: p.reaction.r_n,
+            r_t: p.reaction.r_t,
+            phase: phase.number(),
+            status: p.out.status.bits(),
+            step,
+            stance_foot: [foot[0], foot[1]],
+        }
     }
 }
 
@@ -1109,8 +1205,166 @@ impl StepAcc {
     }
 }
 
+/// What a kneed run hands out while it runs: the one run loop ([`run_observed`]) feeds the
+/// in-memory [`KneedRecorder`] behind [`simulate`] and the streaming writers of the command line
+/// ([`KneedLog`], the CSV rows) alike, as [`crate::run::RunObserver`] does for the compass walker.
+///
+/// Calls come in time order. At a transition: [`event`](Self::event), then (at a heel strike)
+/// [`step`](Self::step), then the samples just before and just after it (both at the event's
+/// time). [`progress`](Self::progress) comes every [`PROGRESS_EVERY`] grid steps and once at the
+/// end: it is the place to poll for an interrupt.
+pub trait KneedObserver {
+    /// A recorded sample (decimated by `record_every`; none when it is 0).
+    fn sample(&mut self, s: &KneedSample) -> Flow;
+    /// A transition of Fig. 11.
+    fn event(&mut self, e: &KneedEvent) -> Flow;
+    /// A completed step, at its heel strike.
+    fn step(&mut self, s: &KneedStepSummary) -> Flow;
+    /// How far the run has got.
+    fn progress(&mut self, p: &Progress) -> Flow;
+}
+
+/// The in-memory observer: the whole time series, transitions and step summaries, reserved up
+/// front from the duration so that the stepping loop does not allocate.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct KneedRecorder {
+    /// The samples.
+    pub series: KneedTimeSeries,
+    /// The transitions.
+    pub events: Vec<KneedEvent>,
+    /// The step summaries.
+    pub steps: Vec<KneedStepSummary>,
+}
+
+impl KneedRecorder {
+    /// With room for a run of `cfg` (a valid one: [`SimConfig::validate`]; the estimate saturates
+    /// for any other).
+    pub fn for_config(cfg: &SimConfig) -> Self {
+        let n_grid = (cfg.duration / cfg.h).ceil() as usize;
+        // Four transitions per step, steps of ~0.3 s at least.
+        let est_events = ((cfg.duration / 0.075).ceil() as usize).saturating_add(16);
+        let cap = if cfg.record_every == 0 {
+            0
+        } else {
+            (n_grid / cfg.record_every as usize)
+                .saturating_add(2)
+                .saturating_add(est_events.saturating_mul(2))
+        };
+        Self {
+            series: KneedTimeSeries::with_capacity(cap),
+            events: Vec::with_capacity(est_events),
+            steps: Vec::with_capacity(est_events / 4 + 1),
+        }
+    }
+
+    /// The run's result from what was recorded and how it ended.
+    pub fn into_result(self, end: KneedRunEnd) -> KneedSimResult {
+        KneedSimResult {
+            series: self.series,
+            events: self.events,
+            steps: self.steps,
+            outcome: end.outcome,
+            t_final: end.t_final,
+            x_final: end.x_final,
+            phase_final: end.phase_final,
+            rk4_steps: end.rk4_steps,
+        }
+    }
+}
+
+impl KneedObserver for KneedRecorder {
+    #[inline]
+    fn sample(&mut self, s: &KneedSample) -> Flow {
+        self.series.push(s);
+        Flow::Continue
+    }
+    #[inline]
+    fn event(&mut self, e: &KneedEvent) -> Flow {
+        self.events.push(*e);
+        Flow::Continue
+    }
+    #[inline]
+    fn step(&mut self, s: &KneedStepSummary) -> Flow {
+        self.steps.push(*s);
+        Flow::Continue
+    }
+    #[inline]
+    fn progress(&mut self, _p: &Progress) -> Flow {
+        Flow::Continue
+    }
+}
+
+/// A [`KneedRecorder`] whose progress reports ask `interrupted` whether to stop.
+struct PolledRecorder<'a> {
+    rec: KneedRecorder,
+    interrupted: &'a mut dyn FnMut() -> bool,
+}
+
+impl KneedObserver for PolledRecorder<'_> {
+    #[inline]
+    fn sample(&mut self, s: &KneedSample) -> Flow {
+        self.rec.sample(s)
+    }
+    #[inline]
+    fn event(&mut self, e: &KneedEvent) -> Flow {
+        self.rec.event(e)
+    }
+    #[inline]
+    fn step(&mut self, s: &KneedStepSummary) -> Flow {
+        self.rec.step(s)
+    }
+    fn progress(&mut self, _p: &Progress) -> Flow {
+        if (self.interrupted)() {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        }
+    }
+}
+
+/// How a kneed run ended ([`run_observed`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KneedRunEnd {
+    /// Why it ended (for a stopped run: still walking, with the steps so far).
+    pub outcome: KneedOutcome,
+    /// Whether an observer stopped it ([`Flow::Stop`]) before its end.
+    pub stopped: bool,
+    /// Final time, s.
+    pub t_final: f64,
+    /// Final 3-link state.
+    pub x_final: KneedState,
+    /// Final mode.
+    pub phase_final: Phase,
+    /// Integration steps taken.
+    pub rk4_steps: u64,
+    /// Heel strikes (completed steps).
+    pub heel_strikes: u32,
+    /// Transitions.
+    pub events: u64,
+    /// Samples handed to the observer.
+    pub samples: u64,
+}
+
+impl KneedSimResult {
+    /// How the run ended, in the terms of a streamed run ([`run_observed`]).
+    pub fn run_end(&self) -> KneedRunEnd {
+        KneedRunEnd {
+            outcome: self.outcome,
+            stopped: false,
+            t_final: self.t_final,
+            x_final: self.x_final,
+            phase_final: self.phase_final,
+            rk4_steps: self.rk4_steps,
+            heel_strikes: self.steps.len() as u32,
+            events: self.events.len() as u64,
+            samples: self.series.len() as u64,
+        }
+    }
+}
+
 /// Simulates from `(t0 = 0, x0)` (3-link phase I) until the duration, the step limit, a fall, a
-/// sequence violation or an error. Memory for the records is reserved before the loop.
+/// sequence violation or an error, and keeps everything in memory ([`KneedRecorder`], reserved
+/// before the loop).
 ///
 /// # Errors
 /// [`ParamError`] for an invalid configuration or initial state.
@@ -1120,11 +1374,14 @@ pub fn simulate<C: KneedController>(
     ctrl: C,
     x0: &KneedState,
 ) -> Result<KneedSimResult, ParamError> {
-    simulate_interruptible(model, cfg, ctrl, x0, &mut || false).map(|r| r.unwrap_or_else(|| unreachable!()))
+    cfg.validate()?;
+    let mut rec = KneedRecorder::for_config(cfg);
+    let end = run_observed(model, cfg, ctrl, x0, &mut rec)?;
+    Ok(rec.into_result(end))
 }
 
-/// [`simulate`] asking `interrupted` every [`crate::run::PROGRESS_EVERY`] grid steps;
-/// `Ok(None)` when it said yes.
+/// [`simulate`] asking `interrupted` every [`PROGRESS_EVERY`] grid steps (about a millisecond
+/// of work) and at the end; `Ok(None)` when it said yes.
 ///
 /// # Errors
 /// [`ParamError`] for an invalid configuration or initial state.
@@ -1135,114 +1392,170 @@ pub fn simulate_interruptible<C: KneedController>(
     x0: &KneedState,
     interrupted: &mut dyn FnMut() -> bool,
 ) -> Result<Option<KneedSimResult>, ParamError> {
-    let mut sim = KneedHybrid::new(*model, *cfg, ctrl, 0.0, *x0)?;
-    let n_grid = (cfg.duration / cfg.h).ceil() as usize;
-    // Four transitions per step, steps of ~0.3 s at least.
-    let est_events = (cfg.duration / 0.075).ceil() as usize + 16;
-    let cap = if cfg.record_every == 0 {
-        0
-    } else {
-        n_grid / cfg.record_every as usize + 2 + 2 * est_events
+    cfg.validate()?;
+    let mut obs = PolledRecorder {
+        rec: KneedRecorder::for_config(cfg),
+        interrupted,
     };
-    let mut series = KneedTimeSeries::with_capacity(cap);
-    let mut events = Vec::with_capacity(est_events);
-    let mut steps = Vec::with_capacity(est_events / 4 + 1);
+    let end = run_observed(model, cfg, ctrl, x0, &mut obs)?;
+    Ok((!end.stopped).then(|| obs.rec.into_result(end)))
+}
+
+/// The run loop: simulates from `(t0 = 0, x0)` until the duration, the step limit, a fall, a
+/// sequence violation, an error or an observer's [`Flow::Stop`], handing every sample,
+/// transition, step summary and progress report to `obs` (see [`KneedObserver`] for the order).
+/// Nothing is kept here: memory is the observer's.
+///
+/// # Errors
+/// [`ParamError`] for an invalid configuration or initial state (before any call to `obs`).
+pub fn run_observed<C: KneedController, O: KneedObserver + ?Sized>(
+    model: &KneedModel,
+    cfg: &SimConfig,
+    ctrl: C,
+    x0: &KneedState,
+    obs: &mut O,
+) -> Result<KneedRunEnd, ParamError> {
+    let mut sim = KneedHybrid::new(*model, *cfg, ctrl, 0.0, *x0)?;
     let record = cfg.record_every > 0;
-    if record {
-        series.push(model, sim.point(), sim.phase(), 0, sim.stance_foot());
+    let (mut samples, mut events) = (0u64, 0u64);
+    let mut stopped = false;
+    // `?`-like early exit on an observer's `Stop`.
+    macro_rules! feed {
+        ($call:expr) => {
+            if $call == Flow::Stop {
+                stopped = true;
+                break KneedOutcome::Walking { steps: sim.steps() };
+            }
+        };
     }
+    let sample_now = |sim: &KneedHybrid<C>| {
+        KneedSample::of(model, sim.point(), sim.phase(), sim.steps(), sim.stance_foot())
+    };
+    let report = |sim: &KneedHybrid<C>| Progress {
+        t: sim.t(),
+        duration: cfg.duration,
+        steps: sim.steps(),
+        rk4_steps: sim.rk4_steps(),
+    };
     let mut acc = StepAcc::new(sim.point());
     let mut n: u64 = 0;
+    // Grid steps until the next recorded sample (a countdown instead of a 64-bit `n % every`).
+    let mut to_record = cfg.record_every;
     let weight = model.total_mass() * model.params().g;
-    let outcome = loop {
-        if let Some(o) = sim.ended() {
-            break o;
-        }
-        if sim.t() >= cfg.duration - 0.5 * cfg.event_tol {
-            break KneedOutcome::Walking { steps: sim.steps() };
-        }
-        let (before_phase, before_step, before_foot) = (sim.phase(), sim.steps(), sim.stance_foot());
-        match sim.advance() {
-            KneedAdvance::Grid => {
-                n += 1;
-                if n & (crate::run::PROGRESS_EVERY - 1) == 0 && interrupted() {
-                    return Ok(None);
-                }
-                acc.add(sim.point(), sim.phase());
-                // `is_multiple_of` needs Rust 1.87; the workspace supports 1.85.
-                #[allow(clippy::manual_is_multiple_of)]
-                let due = record && n % cfg.record_every as u64 == 0;
-                if due {
-                    series.push(model, sim.point(), sim.phase(), sim.steps(), sim.stance_foot());
-                }
+    if record {
+        samples += 1;
+        stopped = obs.sample(&sample_now(&sim)) == Flow::Stop;
+    }
+    let outcome = if stopped {
+        KneedOutcome::Walking { steps: 0 }
+    } else {
+        loop {
+            if let Some(o) = sim.ended() {
+                break o;
             }
-            KneedAdvance::Event(ev) => {
-                let pre = *sim.pre_event_point();
-                acc.add(&pre, before_phase);
-                if record {
-                    series.push(model, &pre, before_phase, before_step, before_foot);
-                    series.push(model, sim.point(), sim.phase(), sim.steps(), sim.stance_foot());
+            if sim.t() >= cfg.duration - 0.5 * cfg.event_tol {
+                break KneedOutcome::Walking { steps: sim.steps() };
+            }
+            let (before_phase, before_step, before_foot) = (sim.phase(), sim.steps(), sim.stance_foot());
+            match sim.advance() {
+                KneedAdvance::Grid => {
+                    n += 1;
+                    acc.add(sim.point(), sim.phase());
+                    if n & (PROGRESS_EVERY - 1) == 0 {
+                        feed!(obs.progress(&report(&sim)));
+                    }
+                    if record {
+                        to_record -= 1;
+                        if to_record == 0 {
+                            to_record = cfg.record_every;
+                            samples += 1;
+                            feed!(obs.sample(&sample_now(&sim)));
+                        }
+                    }
                 }
-                events.push(ev);
-                let k = ev.transition.index();
-                acc.de[k] = ev.energy_change;
-                if k < 3 {
-                    acc.t_tr[k] = ev.t - acc.t_start;
-                }
-                if ev.transition == Transition::LockOn {
-                    acc.lock_angle = ev.pre.knee_angle();
-                }
-                if ev.transition == Transition::HeelStrike {
-                    let period = ev.t - acc.t_start;
-                    let length = model.kinematics(&ev.pre.theta).swing_foot.norm();
-                    let work_abs = pre.work[1] - acc.w0[1];
-                    steps.push(KneedStepSummary {
-                        index: ev.step - 1,
-                        t_start: acc.t_start,
-                        period,
-                        length,
-                        speed: if period > 0.0 { length / period } else { 0.0 },
-                        energy_input: pre.work[0] - acc.w0[0],
-                        actuator_work: work_abs,
-                        cost_of_transport: if length > 0.0 {
-                            work_abs / (weight * length)
-                        } else {
-                            f64::INFINITY
-                        },
-                        max_abs_u1: acc.max_u[0],
-                        max_abs_u2: acc.max_u[1],
-                        t_transitions: acc.t_tr,
-                        lock_knee_angle: acc.lock_angle,
-                        energy_change: acc.de,
-                        min_swing_clearance: acc.min_clear,
-                        post_impact: ev.post,
-                    });
-                    acc = StepAcc::new(sim.point());
-                    if cfg.max_steps.is_some_and(|m| sim.steps() >= m) {
+                KneedAdvance::Event(ev) => {
+                    let pre = *sim.pre_event_point();
+                    acc.add(&pre, before_phase);
+                    events += 1;
+                    feed!(obs.event(&ev));
+                    let k = ev.transition.index();
+                    acc.de[k] = ev.energy_change;
+                    if k < 3 {
+                        acc.t_tr[k] = ev.t - acc.t_start;
+                    }
+                    if ev.transition == Transition::LockOn {
+                        acc.lock_angle = ev.pre.knee_angle();
+                    }
+                    let mut step_done = false;
+                    if ev.transition == Transition::HeelStrike {
+                        let period = ev.t - acc.t_start;
+                        let length = model.kinematics(&ev.pre.theta).swing_foot.norm();
+                        let work_abs = pre.work[1] - acc.w0[1];
+                        feed!(obs.step(&KneedStepSummary {
+                            index: ev.step - 1,
+                            t_start: acc.t_start,
+                            period,
+                            length,
+                            speed: if period > 0.0 { length / period } else { 0.0 },
+                            energy_input: pre.work[0] - acc.w0[0],
+                            actuator_work: work_abs,
+                            cost_of_transport: if length > 0.0 {
+                                work_abs / (weight * length)
+                            } else {
+                                f64::INFINITY
+                            },
+                            max_abs_u1: acc.max_u[0],
+                            max_abs_u2: acc.max_u[1],
+                            t_transitions: acc.t_tr,
+                            lock_knee_angle: acc.lock_angle,
+                            energy_change: acc.de,
+                            min_swing_clearance: acc.min_clear,
+                            post_impact: ev.post,
+                        }));
+                        acc = StepAcc::new(sim.point());
+                        step_done = true;
+                    } else {
+                        acc.add(sim.point(), sim.phase());
+                    }
+                    if record {
+                        samples += 2;
+                        feed!(obs.sample(&KneedSample::of(
+                            model,
+                            &pre,
+                            before_phase,
+                            before_step,
+                            before_foot
+                        )));
+                        feed!(obs.sample(&sample_now(&sim)));
+                    }
+                    if step_done && cfg.max_steps.is_some_and(|m| sim.steps() >= m) {
                         break KneedOutcome::Walking { steps: sim.steps() };
                     }
-                } else {
-                    acc.add(sim.point(), sim.phase());
                 }
-            }
-            KneedAdvance::Ended(o) => {
-                if record {
-                    series.push(model, sim.point(), sim.phase(), sim.steps(), sim.stance_foot());
+                KneedAdvance::Ended(o) => {
+                    if record {
+                        samples += 1;
+                        feed!(obs.sample(&sample_now(&sim)));
+                    }
+                    break o;
                 }
-                break o;
             }
         }
     };
-    Ok(Some(KneedSimResult {
-        series,
-        events,
-        steps,
+    if !stopped && obs.progress(&report(&sim)) == Flow::Stop {
+        stopped = true;
+    }
+    Ok(KneedRunEnd {
         outcome,
+        stopped,
         t_final: sim.t(),
         x_final: sim.point().x,
         phase_final: sim.phase(),
         rk4_steps: sim.rk4_steps(),
-    }))
+        heel_strikes: sim.steps(),
+        events,
+        samples,
+    })
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1344,6 +1657,8 @@ pub enum KneedMapError {
     },
     /// Bad settings.
     Param(ParamError),
+    /// The caller's interrupt check said stop (Ctrl-C).
+    Interrupted,
 }
 
 impl core::fmt::Display for KneedMapError {
@@ -1355,6 +1670,7 @@ impl core::fmt::Display for KneedMapError {
                 write!(f, "Newton did not converge (|F(x) - x| = {residual:.3e})")
             }
             KneedMapError::Param(e) => write!(f, "{e}"),
+            KneedMapError::Interrupted => f.write_str("interrupted"),
         }
     }
 }
@@ -1371,8 +1687,29 @@ pub fn return_map<C: KneedController + Clone>(
     cfg: &SimConfig,
     x: &SectionPoint,
 ) -> Result<Return, KneedMapError> {
+    return_map_interruptible(model, ctrl, cfg, x, &mut || false)
+}
+
+/// [`return_map`] asking `interrupted` once per map and every [`PROGRESS_EVERY`] grid steps
+/// (about a millisecond of work, whatever the step `h`).
+///
+/// # Errors
+/// As [`return_map`]; [`KneedMapError::Interrupted`] when `interrupted` said yes.
+pub fn return_map_interruptible<C: KneedController + Clone>(
+    model: &KneedModel,
+    ctrl: &C,
+    cfg: &SimConfig,
+    x: &SectionPoint,
+    interrupted: &mut dyn FnMut() -> bool,
+) -> Result<Return, KneedMapError> {
+    // Once per map as well: one map is a step (~810 grid steps), fewer than the interval below,
+    // and Newton evaluates dozens of them.
+    if interrupted() {
+        return Err(KneedMapError::Interrupted);
+    }
     let x0 = state_from_section(model, x);
     let mut sim = KneedHybrid::new(*model, *cfg, ctrl.clone(), 0.0, x0).map_err(KneedMapError::Param)?;
+    let mut n: u64 = 0;
     loop {
         if sim.t() >= cfg.duration {
             return Err(KneedMapError::Timeout);
@@ -1388,7 +1725,13 @@ pub fn return_map<C: KneedController + Clone>(
                     length: model.kinematics(&ev.pre.theta).swing_foot.norm(),
                 });
             }
-            KneedAdvance::Grid | KneedAdvance::Event(_) => {}
+            KneedAdvance::Grid => {
+                n += 1;
+                if n & (PROGRESS_EVERY - 1) == 0 && interrupted() {
+                    return Err(KneedMapError::Interrupted);
+                }
+            }
+            KneedAdvance::Event(_) => {}
             KneedAdvance::Ended(o) => return Err(KneedMapError::NoReturn(o)),
         }
     }
@@ -1405,13 +1748,28 @@ pub fn jacobian<C: KneedController + Clone>(
     x: &SectionPoint,
     d: f64,
 ) -> Result<Matrix3<f64>, KneedMapError> {
+    jacobian_interruptible(model, ctrl, cfg, x, d, &mut || false)
+}
+
+/// [`jacobian`] asking `interrupted` inside every map ([`return_map_interruptible`]).
+///
+/// # Errors
+/// As [`jacobian`]; [`KneedMapError::Interrupted`] when `interrupted` said yes.
+pub fn jacobian_interruptible<C: KneedController + Clone>(
+    model: &KneedModel,
+    ctrl: &C,
+    cfg: &SimConfig,
+    x: &SectionPoint,
+    d: f64,
+    interrupted: &mut dyn FnMut() -> bool,
+) -> Result<Matrix3<f64>, KneedMapError> {
     let mut j = Matrix3::zeros();
     for k in 0..3 {
         let (mut xp, mut xm) = (*x, *x);
         xp[k] += d;
         xm[k] -= d;
-        let fp = return_map(model, ctrl, cfg, &xp)?.x_next;
-        let fm = return_map(model, ctrl, cfg, &xm)?.x_next;
+        let fp = return_map_interruptible(model, ctrl, cfg, &xp, interrupted)?.x_next;
+        let fm = return_map_interruptible(model, ctrl, cfg, &xm, interrupted)?.x_next;
         j.set_column(k, &((fp - fm) / (2.0 * d)));
     }
     Ok(j)
@@ -1428,10 +1786,25 @@ pub fn fixed_point<C: KneedController + Clone>(
     cfg: &PoincareConfig,
     guess: &SectionPoint,
 ) -> Result<FixedPoint, KneedMapError> {
+    fixed_point_interruptible(model, ctrl, cfg, guess, &mut || false)
+}
+
+/// [`fixed_point`] asking `interrupted` at bounded intervals of work (inside every return map,
+/// see [`return_map_interruptible`]).
+///
+/// # Errors
+/// As [`fixed_point`]; [`KneedMapError::Interrupted`] when `interrupted` said yes.
+pub fn fixed_point_interruptible<C: KneedController + Clone>(
+    model: &KneedModel,
+    ctrl: &C,
+    cfg: &PoincareConfig,
+    guess: &SectionPoint,
+    interrupted: &mut dyn FnMut() -> bool,
+) -> Result<FixedPoint, KneedMapError> {
     let mut x = *guess;
     let mut residual = f64::INFINITY;
     let mut iterations = 0;
-    let mut ret = return_map(model, ctrl, &cfg.sim, &x)?;
+    let mut ret = return_map_interruptible(model, ctrl, &cfg.sim, &x, interrupted)?;
     for _ in 0..cfg.max_iter {
         let r = ret.x_next - x;
         residual = r.norm();
@@ -1439,7 +1812,7 @@ pub fn fixed_point<C: KneedController + Clone>(
             break;
         }
         iterations += 1;
-        let j = jacobian(model, ctrl, &cfg.sim, &x, cfg.fd_step)?;
+        let j = jacobian_interruptible(model, ctrl, &cfg.sim, &x, cfg.fd_step, interrupted)?;
         let dx = (j - Matrix3::identity())
             .lu()
             .solve(&(-r))
@@ -1448,12 +1821,15 @@ pub fn fixed_point<C: KneedController + Clone>(
         let mut damping = 1.0;
         loop {
             let xn = x + dx * damping;
-            if let Ok(rn) = return_map(model, ctrl, &cfg.sim, &xn) {
-                if (rn.x_next - xn).norm() < residual {
+            match return_map_interruptible(model, ctrl, &cfg.sim, &xn, interrupted) {
+                Ok(rn) if (rn.x_next - xn).norm() < residual => {
                     x = xn;
                     ret = rn;
                     break;
                 }
+                Err(KneedMapError::Interrupted) => return Err(KneedMapError::Interrupted),
+                // No decrease, or a trial step outside the basin of return: damp it.
+                Ok(_) | Err(_) => {}
             }
             damping *= 0.5;
             if damping < 1e-3 {
@@ -1468,7 +1844,7 @@ pub fn fixed_point<C: KneedController + Clone>(
         }
         residual = r;
     }
-    let jacobian = jacobian(model, ctrl, &cfg.sim, &x, cfg.fd_step)?;
+    let jacobian = jacobian_interruptible(model, ctrl, &cfg.sim, &x, cfg.fd_step, interrupted)?;
     let (eigenvalues, singular_values) = spectrum(&jacobian);
     Ok(FixedPoint {
         x,
@@ -1502,11 +1878,26 @@ pub fn poincare_config(sc: &KneedScenario) -> PoincareConfig {
 // Text reports (for the `ecc-sim` CLI).
 
 /// The `run` report: the scenario, one row per step (period, length, speed, the four transitions'
-/// times and energy changes, the lock angle, the swing clearance, `E⁺`) and the outcome.
+/// times and energy changes, the lock angle, the swing clearance, `E⁺`) and the outcome. The
+/// parts a streamed run prints as it goes are [`write_run_header`], [`write_run_step`] and
+/// [`write_run_end`]: this is those three on the finished run.
 ///
 /// # Errors
 /// Those of `w`.
 pub fn write_run_report(w: &mut impl Write, sc: &KneedScenario, r: &KneedSimResult) -> io::Result<()> {
+    write_run_header(w, sc)?;
+    for s in &r.steps {
+        write_run_step(w, sc, s)?;
+    }
+    write_run_end(w, &r.run_end())
+}
+
+/// The report's head: the scenario, controller, model, `x0`, the integrator, and the step
+/// table's header.
+///
+/// # Errors
+/// Those of `w`.
+pub fn write_run_header(w: &mut impl Write, sc: &KneedScenario) -> io::Result<()> {
     let p = sc.model.params();
     writeln!(w, "scenario:   {} — {}", sc.name, sc.description)?;
     writeln!(
@@ -1557,41 +1948,50 @@ pub fn write_run_report(w: &mut impl Write, sc: &KneedScenario, r: &KneedSimResu
         "dE_hs",
         "clear",
         "E+[J]"
-    )?;
-    for s in &r.steps {
-        writeln!(
-            w,
-            "{:>4} {:>8.4} {:>7.4} {:>7.4} {:>7.4} {:>7.4} {:>7.4} {:>7.4} {:>7.4} {:>10.2e} {:>10.2e} {:>8.4} {:>8.4} \
-             {:>7.4} {:>9.4}",
-            s.index + 1,
-            s.t_start + s.period,
-            s.period,
-            s.length,
-            s.speed,
-            s.t_transitions[0],
-            s.t_transitions[1],
-            s.t_transitions[2],
-            s.lock_knee_angle,
-            s.energy_change[0],
-            s.energy_change[1],
-            s.energy_change[2],
-            s.energy_change[3],
-            s.min_swing_clearance,
-            sc.model.energy(&s.post_impact)
-        )?;
-    }
-    if r.steps.is_empty() {
+    )
+}
+
+/// One row of the report's step table.
+///
+/// # Errors
+/// Those of `w`.
+pub fn write_run_step(w: &mut impl Write, sc: &KneedScenario, s: &KneedStepSummary) -> io::Result<()> {
+    writeln!(
+        w,
+        "{:>4} {:>8.4} {:>7.4} {:>7.4} {:>7.4} {:>7.4} {:>7.4} {:>7.4} {:>7.4} {:>10.2e} {:>10.2e} {:>8.4} {:>8.4} \
+         {:>7.4} {:>9.4}",
+        s.index + 1,
+        s.t_start + s.period,
+        s.period,
+        s.length,
+        s.speed,
+        s.t_transitions[0],
+        s.t_transitions[1],
+        s.t_transitions[2],
+        s.lock_knee_angle,
+        s.energy_change[0],
+        s.energy_change[1],
+        s.energy_change[2],
+        s.energy_change[3],
+        s.min_swing_clearance,
+        sc.model.energy(&s.post_impact)
+    )
+}
+
+/// The report's tail: the outcome and the counts.
+///
+/// # Errors
+/// Those of `w`.
+pub fn write_run_end(w: &mut impl Write, end: &KneedRunEnd) -> io::Result<()> {
+    if end.heel_strikes == 0 {
         writeln!(w, "   (no completed step)")?;
     }
     writeln!(w)?;
-    writeln!(w, "outcome: {}", r.outcome)?;
+    writeln!(w, "outcome: {}", end.outcome)?;
     writeln!(
         w,
         "simulated {:.3} s ({} RK4 steps, {} transitions, {} samples recorded)",
-        r.t_final,
-        r.rk4_steps,
-        r.events.len(),
-        r.series.len()
+        end.t_final, end.rk4_steps, end.events, end.samples
     )
 }
 
@@ -1600,11 +2000,30 @@ pub const CSV_HEADER: &str =
     "t,theta1,theta2,theta3,dtheta1,dtheta2,dtheta3,u1,u2,E,X_g,clearance,R_n,R_t,phase,\
                               status,step,foot_x,foot_y";
 
-/// Writes the time series as CSV with [`CSV_HEADER`] (`NaN`, `inf` spelled out).
+/// Writes the time series as CSV with [`CSV_HEADER`] (`NaN`, `inf` spelled out): the header line,
+/// then [`write_csv_row`] for each sample, as a streamed run writes it.
 ///
 /// # Errors
 /// Those of `w`.
 pub fn write_csv(w: &mut impl Write, ts: &KneedTimeSeries) -> io::Result<()> {
+    writeln!(w, "{CSV_HEADER}")?;
+    for i in 0..ts.len() {
+        let s = ts.get(i).ok_or_else(|| {
+            io::Error::new(
+                io::ErrorKind::InvalidInput,
+                "time-series columns differ in length",
+            )
+        })?;
+        write_csv_row(w, &s)?;
+    }
+    Ok(())
+}
+
+/// One CSV row of a sample (the columns of [`CSV_HEADER`]).
+///
+/// # Errors
+/// Those of `w`.
+pub fn write_csv_row(w: &mut impl Write, s: &KneedSample) -> io::Result<()> {
     let num = |w: &mut dyn Write, v: f64| -> io::Result<()> {
         if v.is_nan() {
             w.write_all(b"NaN")
@@ -1614,35 +2033,31 @@ pub fn write_csv(w: &mut impl Write, ts: &KneedTimeSeries) -> io::Result<()> {
             write!(w, "{v}")
         }
     };
-    writeln!(w, "{CSV_HEADER}")?;
-    for i in 0..ts.len() {
-        let (th, dth, u) = (ts.theta[i], ts.dtheta[i], ts.u[i]);
-        for v in [
-            ts.t[i],
-            th[0],
-            th[1],
-            th[2],
-            dth[0],
-            dth[1],
-            dth[2],
-            u[0],
-            u[1],
-            ts.energy[i],
-            ts.x_g[i],
-            ts.clearance[i],
-            ts.r_n[i],
-            ts.r_t[i],
-        ] {
-            num(w, v)?;
-            w.write_all(b",")?;
-        }
-        write!(w, "{},{},{},", ts.phase[i], ts.status[i], ts.step[i])?;
-        num(w, ts.stance_foot[i][0])?;
+    let (th, dth, u) = (s.theta, s.dtheta, s.u);
+    for v in [
+        s.t,
+        th[0],
+        th[1],
+        th[2],
+        dth[0],
+        dth[1],
+        dth[2],
+        u[0],
+        u[1],
+        s.energy,
+        s.x_g,
+        s.clearance,
+        s.r_n,
+        s.r_t,
+    ] {
+        num(w, v)?;
         w.write_all(b",")?;
-        num(w, ts.stance_foot[i][1])?;
-        w.write_all(b"\n")?;
     }
-    Ok(())
+    write!(w, "{},{},{},", s.phase, s.status, s.step)?;
+    num(w, s.stance_foot[0])?;
+    w.write_all(b",")?;
+    num(w, s.stance_foot[1])?;
+    w.write_all(b"\n")
 }
 
 /// The `fixed-point` report: `x*`, the cycle's period, length and speed, `∇F`, the multipliers and
@@ -1739,12 +2154,12 @@ const HIP_COLOR: FgColor = FgColor::rgb(0.20, 0.20, 0.20);
 const LOCK_COLOR: FgColor = FgColor::rgb(0.84, 0.15, 0.16);
 const GROUND_COLOR: FgColor = FgColor::rgb(0.55, 0.55, 0.55);
 
-/// The stick figure of sample `i`: stance leg (blue, foot → knee → hip), swing leg (orange,
+/// The stick figure of a sample: stance leg (blue, foot → knee → hip), swing leg (orange,
 /// hip → knee → foot), the five masses, the swing knee red while it is locked, and the ground.
-fn scene(model: &KneedModel, ts: &KneedTimeSeries, i: usize, ns: u64) -> Result<Value, serde_json::Error> {
+fn scene(model: &KneedModel, s: &KneedSample, ns: u64) -> Result<Value, serde_json::Error> {
     let l = model.l1();
-    let [fx, fy] = ts.stance_foot[i];
-    let k = model.kinematics(&Vector3::from(ts.theta[i]));
+    let [fx, fy] = s.stance_foot;
+    let k = model.kinematics(&Vector3::from(s.theta));
     let at = |v: Vector2<f64>| FgVec3::planar(fx + v[0], fy + v[1]);
     let foot = FgVec3::planar(fx, fy);
     let stance = [foot, at(k.stance_knee), at(k.hip)];
@@ -1774,7 +2189,7 @@ fn scene(model: &KneedModel, ts: &KneedTimeSeries, i: usize, ns: u64) -> Result<
         size: FgVec3::splat(d),
         color,
     };
-    let locked = matches!(ts.phase[i], 4 | 8);
+    let locked = matches!(s.phase, 4 | 8);
     let spheres = [
         sphere(at(k.hip), 0.12 * l, HIP_COLOR),
         sphere(at(k.stance_thigh_mass), 0.08 * l, STANCE_COLOR),
@@ -1822,28 +2237,12 @@ fn state_json(x: &KneedState) -> Value {
     })
 }
 
-/// Writes a kneed run to `path` as MCAP, atomically (as [`crate::log::write_result`]). Topics (JSON,
-/// schemas inferred from the first message except the stick figure):
-///
-/// | topic | content | when |
-/// |---|---|---|
-/// | `/kneed/joint_state` | `t`, `theta[3]`, `dtheta[3]`, `knee_angle`, `phase` (Fig. 11 number), `step` | every sample |
-/// | `/kneed/torque` | `t`, `u[2]`, `status` (bits) | every sample |
-/// | `/kneed/energy` | `t`, `E`, `X_g`, `clearance` | every sample |
-/// | `/kneed/contact` | `t`, `r_n`, `r_t`, `stance_foot[2]` | every sample |
-/// | `/kneed/events` | `t`, `transition`, `number`, `step`, phases, `pre`, `post`, `energy_change`, impulses | each transition |
-/// | `/kneed/steps` | every [`KneedStepSummary`] field | each step |
-/// | `/kneed/outcome` | `t`, `walking`, `steps`, `description` | at the end |
-/// | [`WALKER_TOPIC`] | `foxglove.SceneUpdate`: both legs with their knees, the masses, the ground | every 10th sample and the last |
-///
-/// The compass logger's fixed channels (`/joint_state`, …) exist in the file but stay empty: their
-/// schemas are 2-link.
-///
-/// # Errors
-/// [`LogError`] when the file cannot be written.
-pub fn write_mcap(path: &Path, sc: &KneedScenario, r: &KneedSimResult) -> Result<(), LogError> {
+/// The metadata of a kneed run's log: the scenario, the controller, every Table 2 parameter, the
+/// duration and step. The outcome is not known before the run: [`KneedLog::end`] writes it (the
+/// `/kneed/outcome` message and an `ecc.result` metadata record).
+pub fn log_meta(sc: &KneedScenario) -> LogMeta {
     let p = sc.model.params();
-    let meta = LogMeta::new(
+    LogMeta::new(
         sc.name.clone(),
         format!(
             "ECC with torque ratio (Eq. 40), lambda = {} J/s, mu = {}, active knee lock",
@@ -1864,100 +2263,338 @@ pub fn write_mcap(path: &Path, sc: &KneedScenario, r: &KneedSimResult) -> Result
     .with_param("phi", p.phi)
     .with_param("duration_s", sc.sim.duration)
     .with_param("h_s", sc.sim.h)
-    .with_param("outcome", r.outcome);
-    let opts = LogOptions::default();
-    let scene_every = opts.scene_every.max(1) as usize;
-    let out = crate::output::OutputPath::check(path)?;
-    write_log(&out, &meta, None, opts, |log| {
+}
+
+/// The machine-readable kind of an outcome, for `/kneed/outcome`.
+fn outcome_kind(o: &KneedOutcome) -> &'static str {
+    match o {
+        KneedOutcome::Walking { .. } => "walking",
+        KneedOutcome::Fell { .. } => "fell",
+        KneedOutcome::Error { .. } => "error",
+        KneedOutcome::OutOfSequence { .. } => "out_of_sequence",
+    }
+}
+
+/// Writes a kneed run as MCAP while it runs, or a finished one ([`write_mcap`] replays it through
+/// here: one writer, the same bytes either way). Topics (JSON, schemas inferred from the first
+/// message except the stick figure):
+///
+/// | topic | content | when |
+/// |---|---|---|
+/// | `/kneed/joint_state` | `t`, `theta[3]`, `dtheta[3]`, `knee_angle`, `phase` (Fig. 11 number), `step` | every sample |
+/// | `/kneed/torque` | `t`, `u[2]`, `status` (bits) | every sample |
+/// | `/kneed/energy` | `t`, `E`, `X_g`, `clearance` | every sample |
+/// | `/kneed/contact` | `t`, `r_n`, `r_t`, `stance_foot[2]` | every sample |
+/// | `/kneed/events` | `t`, `transition`, `number`, `step`, phases, `pre`, `post`, `energy_change`, impulses | each transition |
+/// | `/kneed/steps` | every [`KneedStepSummary`] field | each step |
+/// | `/kneed/outcome` | `t`, `kind`, `walking`, `steps`, `description`, `x_final`, `phase_final`, `rk4_steps` (and `reason` when interrupted) | at the end |
+/// | [`WALKER_TOPIC`] | `foxglove.SceneUpdate`: both legs with their knees, the masses, the ground | every 10th sample and the last |
+///
+/// The compass logger's fixed channels (`/joint_state`, …) exist in the file but stay empty: their
+/// schemas are 2-link.
+///
+/// Memory is bounded whatever the run's length: the latest sample is held (the run's last sample
+/// always gets a stick figure, and only the end says which is last), and each transition or
+/// step summary waits only for the first sample not earlier than it (a handful at most), so that
+/// every message is written in time order. As an observer ([`KneedObserver`]) the first write
+/// error stops the run and is kept for [`take_error`](Self::take_error).
+pub struct KneedLog<W: Write + Seek> {
+    log: McapLogger<W>,
+    model: KneedModel,
+    opts: LogOptions,
+    pending: Option<KneedSample>,
+    events: VecDeque<KneedEvent>,
+    steps: VecDeque<KneedStepSummary>,
+    /// Samples written so far (the stick figure is drawn on every `scene_every`-th).
+    written: u64,
+    /// Step summaries received.
+    n_steps: u64,
+    error: Option<LogError>,
+}
+
+impl KneedLog<OutputFile> {
+    /// On an output file ([`crate::output::OutputPath::create`]): the header and metadata of
+    /// [`log_meta`], seeking only when the file can (not on a device or FIFO).
+    ///
+    /// # Errors
+    /// [`LogError`] when the header or a channel cannot be written.
+    pub fn on_output(file: OutputFile, sc: &KneedScenario, opts: LogOptions) -> Result<Self, LogError> {
+        Self::new(McapLogger::on_output(file, &log_meta(sc), None, opts)?, sc, opts)
+    }
+}
+
+impl<W: Write + Seek> KneedLog<W> {
+    /// Streams a run of `sc` into `log` (made with [`log_meta`], no compass model, the same
+    /// `opts`): registers the stick figure's channel.
+    ///
+    /// # Errors
+    /// [`LogError`] when the channel cannot be written.
+    pub fn new(mut log: McapLogger<W>, sc: &KneedScenario, opts: LogOptions) -> Result<Self, LogError> {
         log.register_json(WALKER_TOPIC, Topic::Walker.schema_name(), &Topic::Walker.schema())?;
-        let ts = &r.series;
-        let (mut ei, mut si) = (0, 0);
-        for i in 0..ts.len() {
-            let t = ts.t[i];
-            while ei < r.events.len() && r.events[ei].t <= t {
-                let e = &r.events[ei];
-                let v = json!({
-                    "t": e.t,
-                    "transition": e.transition.name(),
-                    "number": e.transition.number(),
-                    "step": e.step,
-                    "phase_before": e.phase_before.number(),
-                    "phase_after": e.phase_after.number(),
-                    "pre": state_json(&e.pre),
-                    "post": state_json(&e.post),
-                    "energy_change": e.energy_change,
-                    "knee_impulse": e.knee_impulse,
-                    "impulse": e.impulse,
-                });
-                log.log_json("/kneed/events", e.t, &v)?;
-                ei += 1;
+        Ok(Self {
+            log,
+            model: sc.model,
+            opts,
+            pending: None,
+            events: VecDeque::new(),
+            steps: VecDeque::new(),
+            written: 0,
+            n_steps: 0,
+            error: None,
+        })
+    }
+
+    /// Writes the MCAP summary and returns the underlying writer (after [`end`](Self::end) or
+    /// [`interrupted`](Self::interrupted)).
+    ///
+    /// # Errors
+    /// [`LogError`] when the last chunk or the summary cannot be written.
+    pub fn finish(self) -> Result<W, LogError> {
+        self.log.finish()
+    }
+
+    /// The first write error met as an observer, if any.
+    pub fn take_error(&mut self) -> Option<LogError> {
+        self.error.take()
+    }
+
+    /// Holds a transition until the first sample not earlier than it.
+    pub fn event(&mut self, e: &KneedEvent) {
+        self.events.push_back(*e);
+    }
+
+    /// Holds a step summary until the first sample not earlier than its end.
+    pub fn step(&mut self, s: &KneedStepSummary) {
+        self.n_steps += 1;
+        self.steps.push_back(*s);
+    }
+
+    /// Takes one sample; the previous one is written (with the transitions and steps due before
+    /// it).
+    ///
+    /// # Errors
+    /// [`LogError`] when the writer fails.
+    pub fn sample(&mut self, s: &KneedSample) -> Result<(), LogError> {
+        if let Some(p) = self.pending.replace(*s) {
+            self.write_sample(&p, false)?;
+        }
+        Ok(())
+    }
+
+    /// Ends the run: the held sample (with a stick figure), the transitions and steps still held,
+    /// the outcome, and an `ecc.result` metadata record with the outcome in words. Call
+    /// [`finish`](Self::finish) after.
+    ///
+    /// # Errors
+    /// [`LogError`] when the writer fails.
+    pub fn end(&mut self, end: &KneedRunEnd) -> Result<(), LogError> {
+        self.end_with(end, outcome_kind(&end.outcome), None, &end.outcome.to_string())?;
+        self.log
+            .write_metadata("ecc.result", &[("outcome".to_owned(), end.outcome.to_string())])
+    }
+
+    /// [`end`](Self::end) for a run stopped by a signal: the outcome's `kind` is `"interrupted"`,
+    /// `walking` false, `reason` and `description` as given (`"sigint"`, `"interrupted by Ctrl-C
+    /// (SIGINT) at t = 12.3 s"`); no `ecc.result` record.
+    ///
+    /// # Errors
+    /// [`LogError`] when the writer fails.
+    pub fn interrupted(
+        &mut self,
+        end: &KneedRunEnd,
+        reason: &str,
+        description: &str,
+    ) -> Result<(), LogError> {
+        self.end_with(end, "interrupted", Some(reason), description)
+    }
+
+    fn end_with(
+        &mut self,
+        end: &KneedRunEnd,
+        kind: &str,
+        reason: Option<&str>,
+        description: &str,
+    ) -> Result<(), LogError> {
+        if let Some(p) = self.pending.take() {
+            self.write_sample(&p, true)?;
+        }
+        while let Some(e) = self.events.pop_front() {
+            self.write_event(&e)?;
+        }
+        while let Some(s) = self.steps.pop_front() {
+            self.write_step(&s)?;
+        }
+        let mut v = json!({
+            "t": end.t_final,
+            "kind": kind,
+            "walking": kind == "walking",
+            "steps": self.n_steps,
+            "description": description,
+            "x_final": state_json(&end.x_final),
+            "phase_final": end.phase_final.number(),
+            "rk4_steps": end.rk4_steps,
+        });
+        if let (Some(r), Some(m)) = (reason, v.as_object_mut()) {
+            m.insert("reason".to_owned(), Value::from(r));
+        }
+        self.log.log_json("/kneed/outcome", end.t_final, &v)
+    }
+
+    /// Writes `s` after the transitions and steps not later than it (a NaN time counts as not
+    /// later: written now rather than never).
+    fn write_sample(&mut self, s: &KneedSample, last: bool) -> Result<(), LogError> {
+        let t = s.t;
+        let not_later = |x: f64| x.partial_cmp(&t) != Some(core::cmp::Ordering::Greater);
+        while let Some(e) = self.events.front().copied() {
+            if !not_later(e.t) {
+                break;
             }
-            while si < r.steps.len() && r.steps[si].t_start + r.steps[si].period <= t {
-                let s = &r.steps[si];
-                let v = json!({
-                    "index": s.index,
-                    "t_start": s.t_start,
-                    "period": s.period,
-                    "length": s.length,
-                    "speed": s.speed,
-                    "energy_input": s.energy_input,
-                    "actuator_work": s.actuator_work,
-                    "cost_of_transport": s.cost_of_transport,
-                    "max_abs_u1": s.max_abs_u1,
-                    "max_abs_u2": s.max_abs_u2,
-                    "t_lock_on": s.t_transitions[0],
-                    "t_lock_off": s.t_transitions[1],
-                    "t_knee_strike": s.t_transitions[2],
-                    "lock_knee_angle": s.lock_knee_angle,
-                    "energy_change": s.energy_change,
-                    "min_swing_clearance": s.min_swing_clearance,
-                    "post_impact": state_json(&s.post_impact),
-                });
-                log.log_json("/kneed/steps", s.t_start + s.period, &v)?;
-                si += 1;
+            self.events.pop_front();
+            self.write_event(&e)?;
+        }
+        while let Some(st) = self.steps.front().copied() {
+            if !not_later(st.t_start + st.period) {
+                break;
             }
-            let (th, w) = (ts.theta[i], ts.dtheta[i]);
-            log.log_json(
-                "/kneed/joint_state",
-                t,
-                &json!({"t": t, "theta": th, "dtheta": w, "knee_angle": th[2] - th[1],
-                        "phase": ts.phase[i], "step": ts.step[i]}),
-            )?;
-            log.log_json(
-                "/kneed/torque",
-                t,
-                &json!({"t": t, "u": ts.u[i], "status": ts.status[i]}),
-            )?;
-            log.log_json(
-                "/kneed/energy",
-                t,
-                &json!({"t": t, "E": ts.energy[i], "X_g": ts.x_g[i], "clearance": ts.clearance[i]}),
-            )?;
-            log.log_json(
-                "/kneed/contact",
-                t,
-                &json!({"t": t, "r_n": ts.r_n[i], "r_t": ts.r_t[i], "stance_foot": ts.stance_foot[i]}),
-            )?;
-            if i % scene_every == 0 || i + 1 == ts.len() {
-                let ns = opts
-                    .start_time_ns
-                    .saturating_add((t.max(0.0) * 1e9).round() as u64);
-                let v = scene(&sc.model, ts, i, ns).map_err(|source| LogError::Json {
-                    topic: WALKER_TOPIC.to_owned(),
-                    source,
-                })?;
-                log.log_json(WALKER_TOPIC, t, &v)?;
+            self.steps.pop_front();
+            self.write_step(&st)?;
+        }
+        let log = &mut self.log;
+        let (th, w) = (s.theta, s.dtheta);
+        log.log_json(
+            "/kneed/joint_state",
+            t,
+            &json!({"t": t, "theta": th, "dtheta": w, "knee_angle": th[2] - th[1],
+                    "phase": s.phase, "step": s.step}),
+        )?;
+        log.log_json("/kneed/torque", t, &json!({"t": t, "u": s.u, "status": s.status}))?;
+        log.log_json(
+            "/kneed/energy",
+            t,
+            &json!({"t": t, "E": s.energy, "X_g": s.x_g, "clearance": s.clearance}),
+        )?;
+        log.log_json(
+            "/kneed/contact",
+            t,
+            &json!({"t": t, "r_n": s.r_n, "r_t": s.r_t, "stance_foot": s.stance_foot}),
+        )?;
+        let scene_every = u64::from(self.opts.scene_every.max(1));
+        // `is_multiple_of` needs Rust 1.87; the workspace supports 1.85.
+        #[allow(clippy::manual_is_multiple_of)]
+        let due = last || self.written % scene_every == 0;
+        if due {
+            let ns = self
+                .opts
+                .start_time_ns
+                .saturating_add((t.max(0.0) * 1e9).round() as u64);
+            let v = scene(&self.model, s, ns).map_err(|source| LogError::Json {
+                topic: WALKER_TOPIC.to_owned(),
+                source,
+            })?;
+            log.log_json(WALKER_TOPIC, t, &v)?;
+        }
+        self.written += 1;
+        Ok(())
+    }
+
+    fn write_event(&mut self, e: &KneedEvent) -> Result<(), LogError> {
+        let v = json!({
+            "t": e.t,
+            "transition": e.transition.name(),
+            "number": e.transition.number(),
+            "step": e.step,
+            "phase_before": e.phase_before.number(),
+            "phase_after": e.phase_after.number(),
+            "pre": state_json(&e.pre),
+            "post": state_json(&e.post),
+            "energy_change": e.energy_change,
+            "knee_impulse": e.knee_impulse,
+            "impulse": e.impulse,
+        });
+        self.log.log_json("/kneed/events", e.t, &v)
+    }
+
+    fn write_step(&mut self, s: &KneedStepSummary) -> Result<(), LogError> {
+        let v = json!({
+            "index": s.index,
+            "t_start": s.t_start,
+            "period": s.period,
+            "length": s.length,
+            "speed": s.speed,
+            "energy_input": s.energy_input,
+            "actuator_work": s.actuator_work,
+            "cost_of_transport": s.cost_of_transport,
+            "max_abs_u1": s.max_abs_u1,
+            "max_abs_u2": s.max_abs_u2,
+            "t_lock_on": s.t_transitions[0],
+            "t_lock_off": s.t_transitions[1],
+            "t_knee_strike": s.t_transitions[2],
+            "lock_knee_angle": s.lock_knee_angle,
+            "energy_change": s.energy_change,
+            "min_swing_clearance": s.min_swing_clearance,
+            "post_impact": state_json(&s.post_impact),
+        });
+        self.log.log_json("/kneed/steps", s.t_start + s.period, &v)
+    }
+
+    /// Replays a finished run: the same calls, in the same order of messages, as streaming it.
+    ///
+    /// # Errors
+    /// [`LogError::InvalidInput`] when the time-series columns differ in length (nothing is
+    /// written then); [`LogError`] when the writer fails.
+    pub fn replay(&mut self, r: &KneedSimResult) -> Result<(), LogError> {
+        if !r.series.is_consistent() {
+            return Err(LogError::InvalidInput("time-series columns differ in length"));
+        }
+        for e in &r.events {
+            self.event(e);
+        }
+        for s in &r.steps {
+            self.step(s);
+        }
+        for s in (0..r.series.len()).filter_map(|i| r.series.get(i)) {
+            self.sample(&s)?;
+        }
+        self.end(&r.run_end())
+    }
+}
+
+impl<W: Write + Seek> KneedObserver for KneedLog<W> {
+    fn sample(&mut self, s: &KneedSample) -> Flow {
+        match KneedLog::sample(self, s) {
+            Ok(()) => Flow::Continue,
+            Err(e) => {
+                self.error.get_or_insert(e);
+                Flow::Stop
             }
         }
-        let v = json!({
-            "t": r.t_final,
-            "walking": r.outcome.is_walking(),
-            "steps": r.steps.len(),
-            "description": r.outcome.to_string(),
-            "x_final": state_json(&r.x_final),
-            "phase_final": r.phase_final.number(),
-            "rk4_steps": r.rk4_steps,
-        });
-        log.log_json("/kneed/outcome", r.t_final, &v)
-    })
+    }
+    fn event(&mut self, e: &KneedEvent) -> Flow {
+        KneedLog::event(self, e);
+        Flow::Continue
+    }
+    fn step(&mut self, s: &KneedStepSummary) -> Flow {
+        KneedLog::step(self, s);
+        Flow::Continue
+    }
+    fn progress(&mut self, _p: &Progress) -> Flow {
+        Flow::Continue
+    }
+}
+
+/// Writes a finished kneed run to `path` as MCAP by the rule of [`crate::output`] (atomically over
+/// a new name or a regular file, through to a device or FIFO, never over a directory): a replay of
+/// `r` through [`KneedLog`], so the bytes are those of the run streamed as it ran.
+///
+/// # Errors
+/// [`LogError`] when the path is refused or the file cannot be written.
+pub fn write_mcap(path: &Path, sc: &KneedScenario, r: &KneedSimResult) -> Result<(), LogError> {
+    let opts = LogOptions::default();
+    let out = OutputPath::check(path)?;
+    let with_path = |e: LogError| e.with_path(path);
+    // On any error the output file is dropped unfinished: a temporary file goes with it.
+    let mut log = KneedLog::on_output(out.create()?, sc, opts).map_err(with_path)?;
+    log.replay(r).map_err(with_path)?;
+    log.finish().map_err(with_path)?.commit()?;
+    Ok(())
 }

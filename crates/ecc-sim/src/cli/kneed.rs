@@ -1,16 +1,24 @@
 //! `ecc-sim run fig12` and `ecc-sim fixed-point fig12`: the kneed biped (paper §6) through the
-//! same commands as the compass scenarios. Its phase machine, reports and log writer live in
-//! [`ecc_sim::kneed`]; this module only maps the command-line options onto them.
+//! same commands as the compass scenarios. Its phase machine, run driver, reports and log writer
+//! live in [`ecc_sim::kneed`]; this module maps the command-line options onto them and streams a
+//! run to its outputs as the compass `run` does (bounded memory, interrupts answered within
+//! milliseconds, nothing left behind).
 
 use std::io::Write;
 use std::path::PathBuf;
 
-use super::limit_cycle::option_error;
+use super::limit_cycle::{check_warmup, interrupted, option_error};
 use super::output::{
-    check_distinct_outputs, check_output, fmt_float, progress_enabled, spinner, write_output,
+    check_distinct_outputs, check_output, fmt_float, progress_enabled, spinner, SimProgress,
 };
+use super::run::{interrupted_run, Stopped};
 use super::{interrupt, CliError, FixedPointArgs, RunArgs};
-use ecc_sim::kneed::{self, KneedScenario};
+use ecc_sim::kneed::{
+    self, KneedEvent, KneedLog, KneedMapError, KneedObserver, KneedSample, KneedScenario, KneedStepSummary,
+};
+use ecc_sim::log::LogOptions;
+use ecc_sim::output::OutputFile;
+use ecc_sim::run::{Flow, Progress};
 
 fn configure(sc: &mut KneedScenario, duration: Option<f64>, h: Option<f64>) -> Result<(), CliError> {
     if let Some(d) = duration {
@@ -25,10 +33,85 @@ fn configure(sc: &mut KneedScenario, duration: Option<f64>, h: Option<f64>) -> R
     })
 }
 
-/// `run` for a kneed scenario.
+fn stdout_error(e: std::io::Error) -> CliError {
+    CliError::Output {
+        path: PathBuf::from("<stdout>"),
+        message: e.to_string(),
+    }
+}
+
+/// What a kneed `run` streams to while simulating: the MCAP log, the CSV rows, the step table on
+/// stdout, the progress bar, and the interrupt poll. Nothing of the run is kept.
+struct Streams<'a, W: Write> {
+    log: Option<KneedLog<OutputFile>>,
+    csv: Option<OutputFile>,
+    table: &'a mut W,
+    sc: &'a KneedScenario,
+    bar: &'a SimProgress,
+    failed: Option<CliError>,
+}
+
+impl<W: Write> Streams<'_, W> {
+    fn fail(&mut self, e: CliError) -> Flow {
+        self.failed.get_or_insert(e);
+        Flow::Stop
+    }
+}
+
+impl<W: Write> KneedObserver for Streams<'_, W> {
+    fn sample(&mut self, s: &KneedSample) -> Flow {
+        // Writing a sample costs microseconds: 4096 of them between two progress reports would
+        // be too long to answer Ctrl-C in; the flag is one relaxed load.
+        if interrupt::interrupted() {
+            return Flow::Stop;
+        }
+        if let Some(log) = &mut self.log {
+            if let Err(e) = log.sample(s) {
+                return self.fail(CliError::Log(e));
+            }
+        }
+        if let Some(f) = &mut self.csv {
+            if let Err(e) = kneed::write_csv_row(f, s) {
+                let path = f.path().to_path_buf();
+                return self.fail(CliError::Output {
+                    path,
+                    message: e.to_string(),
+                });
+            }
+        }
+        Flow::Continue
+    }
+    fn event(&mut self, e: &KneedEvent) -> Flow {
+        if let Some(log) = &mut self.log {
+            log.event(e);
+        }
+        Flow::Continue
+    }
+    fn step(&mut self, s: &KneedStepSummary) -> Flow {
+        if let Some(log) = &mut self.log {
+            log.step(s);
+        }
+        let (table, sc) = (&mut *self.table, self.sc);
+        match self.bar.suspend(|| kneed::write_run_step(table, sc, s)) {
+            Ok(()) => Flow::Continue,
+            Err(e) => self.fail(stdout_error(e)),
+        }
+    }
+    fn progress(&mut self, p: &Progress) -> Flow {
+        self.bar.update(p);
+        if interrupt::interrupted() {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        }
+    }
+}
+
+/// `run` for a kneed scenario: the report's head, then each step's row as the step completes, the
+/// MCAP log and the CSV written as the run goes ([`kneed::run_observed`]), then the outcome.
 ///
 /// # Errors
-/// Bad options or outputs, an invalid configuration, a failed write.
+/// Bad options or outputs, an invalid configuration, a failed write, an interrupt.
 pub fn run(a: &RunArgs, w: &mut impl Write, mut sc: KneedScenario) -> Result<(), CliError> {
     configure(&mut sc, a.duration, a.h)?;
     let log_path = (!a.no_log).then(|| {
@@ -36,56 +119,127 @@ pub fn run(a: &RunArgs, w: &mut impl Write, mut sc: KneedScenario) -> Result<(),
             .clone()
             .unwrap_or_else(|| PathBuf::from(format!("{}.mcap", sc.name)))
     });
+    // Decide the outputs first, so a bad path fails before a long run.
     let log_out = log_path.as_deref().map(check_output).transpose()?;
     let csv_out = a.csv.as_deref().map(check_output).transpose()?;
     check_distinct_outputs(&[(log_out.as_ref(), "--out"), (csv_out.as_ref(), "--csv")])?;
-    let pb = spinner(progress_enabled(a.quiet), format!("simulating `{}`", sc.name));
-    let r = kneed::simulate_interruptible(
-        &sc.model,
-        &sc.sim,
-        sc.controller,
-        &sc.x0,
-        &mut interrupt::interrupted,
+
+    kneed::write_run_header(w, &sc).map_err(stdout_error)?;
+    // Open the outputs (a FIFO waits here for its reader; Ctrl-C ends the wait).
+    let opts = LogOptions::default();
+    let log = match &log_out {
+        Some(o) => {
+            let f = o.create_interruptible(&mut interrupt::interrupted)?;
+            Some(KneedLog::on_output(f, &sc, opts)?)
+        }
+        None => None,
+    };
+    let csv = match &csv_out {
+        Some(o) => {
+            let mut f = o.create_interruptible(&mut interrupt::interrupted)?;
+            writeln!(f, "{}", kneed::CSV_HEADER).map_err(|e| CliError::Output {
+                path: o.path().to_path_buf(),
+                message: e.to_string(),
+            })?;
+            Some(f)
+        }
+        None => None,
+    };
+
+    // A bar of simulated time, drawn only once the run has taken more than a moment.
+    let bar = SimProgress::new(
+        progress_enabled(a.quiet),
+        sc.sim.duration,
+        format!("simulating `{}`", sc.name),
     );
-    pb.finish_and_clear();
-    let r = r.map_err(|err| CliError::Param {
+    let mut streams = Streams {
+        log,
+        csv,
+        table: w,
+        sc: &sc,
+        bar: &bar,
+        failed: None,
+    };
+    let end = kneed::run_observed(&sc.model, &sc.sim, sc.controller, &sc.x0, &mut streams);
+    bar.finish();
+    let end = end.map_err(|err| CliError::Param {
         context: "scenario",
         err,
     })?;
-    let Some(r) = r else {
-        // Files are written after the run: nothing was opened yet.
-        return Err(CliError::Interrupted {
-            signal: interrupt::received().unwrap_or(interrupt::Signal::Int),
-            message: format!(
-                "stopped before t = {} s; nothing was written",
-                fmt_float(sc.sim.duration)
-            ),
-        });
-    };
-    let io = |e: std::io::Error| CliError::Output {
-        path: PathBuf::from("<stdout>"),
-        message: e.to_string(),
-    };
-    kneed::write_run_report(w, &sc, &r).map_err(io)?;
-    if let Some(o) = &log_out {
-        kneed::write_mcap(o.path(), &sc, &r)?;
-        writeln!(w, "wrote log {}", o.path().display()).map_err(io)?;
+    let Streams {
+        log,
+        csv,
+        table: w,
+        failed,
+        ..
+    } = streams;
+    if let Some(e) = failed {
+        // Dropping the outputs removes their temporary files.
+        return Err(e);
     }
-    if let Some(o) = &csv_out {
-        write_output(o, |f| kneed::write_csv(f, &r.series))?;
-        writeln!(w, "wrote {}", o.path().display()).map_err(io)?;
+    if end.stopped {
+        return Err(interrupted_run(
+            Stopped {
+                t_final: end.t_final,
+                duration: sc.sim.duration,
+                steps: end.heel_strikes,
+            },
+            (log, log_out.as_ref()),
+            (csv, csv_out.as_ref()),
+            |mut log: KneedLog<OutputFile>, reason, desc| {
+                let _ = log
+                    .interrupted(&end, reason, desc)
+                    .and_then(|()| log.finish())
+                    .map(|f| f.commit());
+            },
+        ));
+    }
+    kneed::write_run_end(w, &end).map_err(stdout_error)?;
+    if let (Some(mut log), Some(o)) = (log, &log_out) {
+        log.end(&end)?;
+        log.finish()?.commit()?;
+        writeln!(w, "wrote log {}", o.path().display()).map_err(stdout_error)?;
+    }
+    if let (Some(f), Some(o)) = (csv, &csv_out) {
+        f.commit()?;
+        writeln!(w, "wrote {}", o.path().display()).map_err(stdout_error)?;
     }
     Ok(())
 }
 
+/// The warm-up's observer: the last completed step, and the interrupt poll.
+struct LastStep(Option<KneedStepSummary>);
+
+impl KneedObserver for LastStep {
+    fn sample(&mut self, _s: &KneedSample) -> Flow {
+        Flow::Continue
+    }
+    fn event(&mut self, _e: &KneedEvent) -> Flow {
+        Flow::Continue
+    }
+    fn step(&mut self, s: &KneedStepSummary) -> Flow {
+        self.0 = Some(*s);
+        Flow::Continue
+    }
+    fn progress(&mut self, _p: &Progress) -> Flow {
+        if interrupt::interrupted() {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        }
+    }
+}
+
 /// `fixed-point` for a kneed scenario: warm-up from the scenario's start, then Newton on the
-/// post-heel-strike return map.
+/// post-heel-strike return map; both stop on Ctrl-C within about a millisecond of work.
 ///
 /// # Errors
-/// Bad options, or [`CliError::KneedNoFixedPoint`] when the map fails or Newton does not converge.
+/// Bad options, an interrupt, or [`CliError::KneedNoFixedPoint`] when the map fails or Newton
+/// does not converge.
 pub fn fixed_point(a: &FixedPointArgs, w: &mut impl Write, mut sc: KneedScenario) -> Result<(), CliError> {
     let p = &a.poincare;
     configure(&mut sc, None, p.h)?;
+    check_warmup(p.warmup)?;
     let mut cfg = kneed::poincare_config(&sc);
     if !(p.fd_step.is_finite() && p.fd_step > 0.0 && p.fd_step < 0.1) {
         return Err(option_error(
@@ -107,23 +261,36 @@ pub fn fixed_point(a: &FixedPointArgs, w: &mut impl Write, mut sc: KneedScenario
         progress_enabled(p.quiet),
         format!("Newton on the return map of `{}`", sc.name),
     );
+    // The warm-up keeps only its last step (bounded memory however many steps are asked for).
     let mut warm = sc.clone();
     warm.sim.max_steps = Some(p.warmup);
     warm.sim.record_every = 0;
     warm.sim.duration = warm.sim.duration.max(p.warmup as f64 * 2.0);
-    let guess = match warm.simulate() {
-        Ok(r) => r.steps.last().map(|s| kneed::section_of(&s.post_impact)),
+    let mut last = LastStep(None);
+    let warmed = kneed::run_observed(&warm.model, &warm.sim, warm.controller, &warm.x0, &mut last);
+    let guess = match warmed {
+        Ok(end) if end.stopped => {
+            pb.finish_and_clear();
+            return Err(interrupted("the warm-up walk"));
+        }
+        Ok(_) => last.0.map(|s| kneed::section_of(&s.post_impact)),
         Err(_) => None,
     }
     .unwrap_or_else(|| kneed::section_of(&sc.x0));
-    let fp = kneed::fixed_point(&sc.model, &sc.controller, &cfg, &guess);
+    let fp = kneed::fixed_point_interruptible(
+        &sc.model,
+        &sc.controller,
+        &cfg,
+        &guess,
+        &mut interrupt::interrupted,
+    );
     pb.finish_and_clear();
+    if fp == Err(KneedMapError::Interrupted) {
+        return Err(interrupted("Newton's iteration"));
+    }
     let fp = fp.map_err(|err| CliError::KneedNoFixedPoint {
         scenario: sc.name.clone(),
         err,
     })?;
-    kneed::write_fixed_point_report_with(w, &sc, &fp, &gait).map_err(|e| CliError::Output {
-        path: PathBuf::from("<stdout>"),
-        message: e.to_string(),
-    })
+    kneed::write_fixed_point_report_with(w, &sc, &fp, &gait).map_err(stdout_error)
 }

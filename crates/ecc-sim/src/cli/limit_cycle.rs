@@ -91,7 +91,7 @@ use ecc_sim::poincare::MAX_WARMUP_STEPS as MAX_WARMUP;
 
 /// Checks `--warmup` by its own name (its simulated time would otherwise be blamed on the
 /// scenario's `duration`).
-fn check_warmup(n: u32) -> Result<(), CliError> {
+pub(super) fn check_warmup(n: u32) -> Result<(), CliError> {
     if n > MAX_WARMUP {
         return Err(option_error(
             "--warmup",
@@ -105,7 +105,7 @@ fn check_warmup(n: u32) -> Result<(), CliError> {
 }
 
 /// The error of a command stopped by a signal during the Poincaré analysis (nothing written).
-fn interrupted(what: &str) -> CliError {
+pub(super) fn interrupted(what: &str) -> CliError {
     CliError::Interrupted {
         signal: interrupt::received().unwrap_or(interrupt::Signal::Int),
         message: format!("stopped during {what}; nothing was written"),

@@ -272,9 +272,7 @@ pub fn run(a: &RunArgs, w: &mut impl Write) -> Result<(), CliError> {
     Ok(())
 }
 
-/// What an interrupted run keeps: a temporary file is removed (the path keeps what it had); a
-/// device or FIFO has had the run so far, so its MCAP log is ended properly (an `interrupted`
-/// outcome) for its reader.
+/// What an interrupted compass run keeps ([`interrupted_run`]).
 fn interrupted(
     sc: &Scenario,
     end: &RunEnd,
@@ -283,12 +281,50 @@ fn interrupted(
     log_out: Option<&OutputPath>,
     csv_out: Option<&OutputPath>,
 ) -> CliError {
+    interrupted_run(
+        Stopped {
+            t_final: end.t_final,
+            duration: sc.sim.duration,
+            steps: end.heel_strikes,
+        },
+        (log, log_out),
+        (csv, csv_out),
+        |mut log, reason, desc| {
+            let _ = log
+                .stream_interrupted(end.t_final, reason, desc, &end.x_final, end.rk4_steps)
+                .and_then(|()| log.finish())
+                .map(|f| f.commit());
+        },
+    )
+}
+
+/// Where a streamed run stopped.
+pub(super) struct Stopped {
+    /// Simulated time at the stop, s.
+    pub t_final: f64,
+    /// The run's duration, s.
+    pub duration: f64,
+    /// Completed steps.
+    pub steps: u32,
+}
+
+/// What an interrupted streaming run keeps, for every walker's `run`: a temporary file is
+/// removed (the path keeps what it had); a device or FIFO has had the run so far, so its log
+/// `L` is ended properly by `end_log(log, reason, description)` (an `interrupted` outcome, the
+/// signal's code as the reason) and its CSV is flushed through. The error names the signal, where
+/// the run stopped and what each output kept, in one line.
+pub(super) fn interrupted_run<L>(
+    at: Stopped,
+    (log, log_out): (Option<L>, Option<&OutputPath>),
+    (csv, csv_out): (Option<OutputFile>, Option<&OutputPath>),
+    end_log: impl FnOnce(L, &'static str, &str),
+) -> CliError {
     let signal = interrupt::received().unwrap_or(interrupt::Signal::Int);
-    let at = format!(
+    let where_ = format!(
         "stopped at t = {} s of {} s ({} steps)",
-        fmt_float(end.t_final),
-        fmt_float(sc.sim.duration),
-        end.heel_strikes
+        fmt_float(at.t_final),
+        fmt_float(at.duration),
+        at.steps
     );
     let mut kept = Vec::new();
     for (out, what) in [(log_out, "log"), (csv_out, "time series")] {
@@ -300,17 +336,14 @@ fn interrupted(
             (OutputKind::Atomic, false) => format!("{what} `{p}` not created"),
         });
     }
-    if let Some(mut log) = log {
+    if let Some(log) = log {
         if log_out.is_some_and(|o| o.kind() == OutputKind::WriteThrough) {
             let desc = format!(
                 "interrupted by {} at t = {} s",
                 signal.describe(),
-                fmt_float(end.t_final)
+                fmt_float(at.t_final)
             );
-            let _ = log
-                .stream_interrupted(end.t_final, signal.code(), &desc, &end.x_final, end.rk4_steps)
-                .and_then(|()| log.finish())
-                .map(|f| f.commit());
+            end_log(log, signal.code(), &desc);
         }
         // Otherwise dropped: the temporary file goes with it.
     }
@@ -320,9 +353,9 @@ fn interrupted(
         }
     }
     let message = if kept.is_empty() {
-        format!("{at}; nothing was written")
+        format!("{where_}; nothing was written")
     } else {
-        format!("{at}; no temporary file left: {}", kept.join(", "))
+        format!("{where_}; no temporary file left: {}", kept.join(", "))
     };
     CliError::Interrupted { signal, message }
 }

@@ -473,3 +473,88 @@ fn mcap_log_has_the_kneed_stick_figure_and_every_transition() {
     assert_eq!(walker["spheres"].as_array().unwrap().len(), 6);
     assert_eq!(scene["entities"][1]["id"], "ground");
 }
+
+/// The interruptible variants are the plain ones when nothing interrupts (bit for bit), and stop
+/// with `Interrupted` / `None` whenever the poll says so, wherever in the work that falls.
+#[test]
+fn interruptible_runs_and_fixed_points_stop_when_asked_and_agree_otherwise() {
+    let (sc, r, fp) = fig12_run();
+    let mut never = || false;
+    let same = simulate_interruptible(&sc.model, &sc.sim, sc.controller, &sc.x0, &mut never)
+        .unwrap()
+        .expect("not interrupted");
+    assert_eq!(&same, r);
+    // The poll comes at bounded intervals of work: at least once per PROGRESS_EVERY grid steps.
+    let mut polls = 0u64;
+    let mut count = || {
+        polls += 1;
+        false
+    };
+    simulate_interruptible(&sc.model, &sc.sim, sc.controller, &sc.x0, &mut count).unwrap();
+    let grid = (sc.sim.duration / sc.sim.h) as u64;
+    assert!(
+        polls >= grid / ecc_sim::run::PROGRESS_EVERY,
+        "{polls} polls over {grid} grid steps"
+    );
+    let mut yes = || true;
+    assert!(
+        simulate_interruptible(&sc.model, &sc.sim, sc.controller, &sc.x0, &mut yes)
+            .unwrap()
+            .is_none()
+    );
+
+    let pc = poincare_config(sc);
+    let guess = section_of(&r.steps.last().unwrap().post_impact);
+    let again = fixed_point_interruptible(&sc.model, &sc.controller, &pc, &guess, &mut || false).unwrap();
+    assert_eq!(&again, fp);
+    // Far from the cycle, so that Newton iterates: stopped after k polls, for every k up to the
+    // number the whole computation makes, it says Interrupted (never a wrong answer).
+    let far = section_of(&sc.x0);
+    let mut total = 0u32;
+    let whole = fixed_point_interruptible(&sc.model, &sc.controller, &pc, &far, &mut || {
+        total += 1;
+        false
+    })
+    .unwrap();
+    assert!(
+        whole.iterations >= 1 && total > 10,
+        "{} iterations, {total} polls",
+        whole.iterations
+    );
+    for k in [0, 1, 2, total / 3, total / 2, total - 1] {
+        let mut calls = 0u32;
+        let got = fixed_point_interruptible(&sc.model, &sc.controller, &pc, &far, &mut || {
+            calls += 1;
+            calls > k
+        });
+        assert_eq!(got, Err(KneedMapError::Interrupted), "stopped after {k} polls");
+    }
+    assert_eq!(
+        return_map_interruptible(&sc.model, &sc.controller, &pc.sim, &fp.x, &mut || true),
+        Err(KneedMapError::Interrupted)
+    );
+    assert_eq!(
+        jacobian_interruptible(&sc.model, &sc.controller, &pc.sim, &fp.x, 1e-6, &mut || false).unwrap(),
+        fp.jacobian
+    );
+}
+
+/// The one run driver hands out exactly what the in-memory result holds: every sample, transition
+/// and step in order, and an end that is the result's.
+#[test]
+fn the_run_driver_feeds_observers_what_the_recorder_keeps() {
+    let (sc, r, _) = fig12_run();
+    let mut rec = KneedRecorder::default();
+    let end = run_observed(&sc.model, &sc.sim, sc.controller, &sc.x0, &mut rec).unwrap();
+    assert_eq!(end, r.run_end());
+    assert!(!end.stopped);
+    assert_eq!(end.heel_strikes as usize, r.steps.len());
+    assert_eq!(&rec.into_result(end), r);
+    // Rows of the columns round-trip.
+    let s = r.series.get(17).unwrap();
+    assert_eq!(
+        (s.t, s.theta, s.phase),
+        (r.series.t[17], r.series.theta[17], r.series.phase[17])
+    );
+    assert!(r.series.get(r.series.len()).is_none());
+}

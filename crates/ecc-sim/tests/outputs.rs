@@ -601,3 +601,310 @@ fn random_options_and_scenario_files_never_panic_hang_or_litter() {
     // The generator reaches both the work and the refusals.
     assert!(by_code[0] >= 3 && by_code[2] >= 3, "{by_code:?}");
 }
+
+/// The kneed log of a fig12 scenario run for `duration`: streamed while running through the one run
+/// driver, replayed from the finished run, and written by `write_mcap`: the same bytes, for a
+/// walking run and for runs that leave Fig. 11's sequence.
+#[test]
+fn streaming_a_kneed_run_writes_the_bytes_of_the_finished_run() {
+    use ecc_core::model::kneed::KneedState;
+    use ecc_sim::kneed::{self, KneedLog};
+    let dir = temp_dir("kneed-stream");
+    let walking = kneed::fig12().x0;
+    // Knee bent and already extending: it strikes in phase I (out of sequence) within 0.2 s.
+    let strikes_early = KneedState::new([-0.25, 0.25, 0.30], [1.0, 0.5, -2.5]);
+    for (what, x0, duration) in [("walking", walking, 3.0), ("out of sequence", strikes_early, 2.0)] {
+        let mut sc = kneed::fig12();
+        sc.x0 = x0;
+        sc.sim.duration = duration;
+        let r = sc.simulate().unwrap();
+        let opts = LogOptions::default();
+        let new_log = || {
+            let log =
+                McapLogger::with_options(Cursor::new(Vec::new()), &kneed::log_meta(&sc), None, opts).unwrap();
+            KneedLog::new(log, &sc, opts).unwrap()
+        };
+        let mut whole = new_log();
+        whole.replay(&r).unwrap();
+        let whole = whole.finish().unwrap().into_inner();
+
+        let mut log = new_log();
+        let end = kneed::run_observed(&sc.model, &sc.sim, sc.controller, &sc.x0, &mut log).unwrap();
+        assert!(log.take_error().is_none());
+        assert_eq!(end, r.run_end(), "{what}");
+        log.end(&end).unwrap();
+        let streamed = log.finish().unwrap().into_inner();
+        assert!(whole.len() > 5_000, "{what}: a real log ({} bytes)", whole.len());
+        assert!(
+            streamed == whole,
+            "{what}: streamed {} bytes, whole {} bytes",
+            streamed.len(),
+            whole.len()
+        );
+        let path = dir.join("k.mcap");
+        kneed::write_mcap(&path, &sc, &r).unwrap();
+        assert!(std::fs::read(&path).unwrap() == whole, "{what}: write_mcap");
+        if what != "walking" {
+            assert!(!r.outcome.is_walking() && r.t_final < duration, "{}", r.outcome);
+        }
+    }
+}
+
+/// Per-topic message counts and the outcome's JSON by the official Python reader.
+fn python_topic_counts(path: &Path) -> (std::collections::BTreeMap<String, usize>, serde_json::Value) {
+    let script = r#"
+import sys, json, collections
+from mcap.reader import make_reader
+counts = collections.Counter()
+last = None
+with open(sys.argv[1], "rb") as f:
+    for schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
+        counts[channel.topic] += 1
+        if channel.topic == "/kneed/outcome":
+            last = json.loads(message.data)
+print(json.dumps({"counts": counts, "outcome": last}))
+"#;
+    let o = Command::new("python3")
+        .args(["-c", script])
+        .arg(path)
+        .output()
+        .expect("python3 with `pip install mcap`");
+    assert!(
+        o.status.success(),
+        "mcap reader: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("reader output");
+    let counts = v["counts"]
+        .as_object()
+        .expect("counts")
+        .iter()
+        .map(|(k, n)| (k.clone(), n.as_u64().unwrap() as usize))
+        .collect();
+    (counts, v["outcome"].clone())
+}
+
+/// `ecc-sim run fig12` streams its outputs: the log is byte for byte `write_mcap` of the same run
+/// in memory (and reads back with the official reader), the CSV is `write_csv`'s, and stdout is the
+/// run report of the finished run.
+#[test]
+fn the_kneed_cli_run_streams_the_log_csv_and_report_of_the_finished_run() {
+    use ecc_sim::kneed;
+    let dir = temp_dir("kneed-cli");
+    let o = ecc_sim(
+        &dir,
+        &[
+            "run",
+            "fig12",
+            "--duration",
+            "3",
+            "--out",
+            "s.mcap",
+            "--csv",
+            "s.csv",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let mut sc = kneed::fig12();
+    sc.sim.duration = 3.0;
+    let r = sc.simulate().unwrap();
+    assert!(r.outcome.is_walking() && r.steps.len() >= 3, "{}", r.outcome);
+    kneed::write_mcap(&dir.join("w.mcap"), &sc, &r).unwrap();
+    let streamed = std::fs::read(dir.join("s.mcap")).unwrap();
+    assert!(
+        streamed == std::fs::read(dir.join("w.mcap")).unwrap(),
+        "log bytes differ"
+    );
+    let mut csv = Vec::new();
+    kneed::write_csv(&mut csv, &r.series).unwrap();
+    assert!(std::fs::read(dir.join("s.csv")).unwrap() == csv, "CSV differs");
+    let mut report = Vec::new();
+    kneed::write_run_report(&mut report, &sc, &r).unwrap();
+    let report = String::from_utf8(report).unwrap() + "wrote log s.mcap\nwrote s.csv\n";
+    assert_eq!(String::from_utf8_lossy(&o.stdout), report);
+
+    let (counts, outcome) = python_topic_counts(&dir.join("s.mcap"));
+    let n = r.series.len();
+    for topic in [
+        "/kneed/joint_state",
+        "/kneed/torque",
+        "/kneed/energy",
+        "/kneed/contact",
+    ] {
+        assert_eq!(counts[topic], n, "{topic}");
+    }
+    assert_eq!(counts["/kneed/events"], r.events.len());
+    assert_eq!(counts["/kneed/steps"], r.steps.len());
+    assert_eq!(counts["/kneed/outcome"], 1);
+    assert_eq!(
+        counts[kneed::WALKER_TOPIC],
+        n.div_ceil(10) + usize::from((n - 1) % 10 != 0)
+    );
+    assert_eq!(outcome["kind"], "walking");
+    assert_eq!(outcome["steps"], r.steps.len());
+    assert_eq!(outcome["rk4_steps"], r.rk4_steps);
+}
+
+/// Waits (with a generous limit, so that a broken build fails instead of hanging) until `ready`.
+fn wait_until(what: &str, mut ready: impl FnMut() -> bool) {
+    let limit = Instant::now() + Duration::from_secs(120);
+    while !ready() {
+        assert!(Instant::now() < limit, "never ready: {what}");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// SIGINT and SIGTERM during a long streamed kneed run: exit 130 / 143, one line naming the
+/// signal and what was kept, no temporary file left, the file that was at `--out` untouched.
+#[test]
+fn signals_stop_a_kneed_run_and_leave_nothing_behind() {
+    for (sig, code, words) in [("INT", 130, "Ctrl-C (SIGINT)"), ("TERM", 143, "SIGTERM")] {
+        let dir = temp_dir("kneed-signal");
+        std::fs::write(dir.join("p"), b"previous log").unwrap();
+        let child = Command::new(env!("CARGO_BIN_EXE_ecc-sim"))
+            .args([
+                "run",
+                "fig12",
+                "--duration",
+                "1e5",
+                "--out",
+                "p",
+                "--csv",
+                "new.csv",
+                "-q",
+            ])
+            .current_dir(&dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Ready: both temporary files exist and the log's has data (the run is streaming).
+        wait_until("the run writes its temporary files", || {
+            let tmp: Vec<_> = std::fs::read_dir(&dir)
+                .unwrap()
+                .filter_map(|e| e.ok())
+                .filter(|e| e.file_name().to_string_lossy().starts_with('.'))
+                .collect();
+            tmp.len() == 2 && tmp.iter().all(|e| e.metadata().is_ok_and(|m| m.len() > 0))
+        });
+        let t0 = Instant::now();
+        let k = Command::new("kill")
+            .arg(format!("-{sig}"))
+            .arg(child.id().to_string())
+            .status()
+            .unwrap();
+        assert!(k.success());
+        let out = child.wait_with_output().unwrap();
+        println!(
+            "fig12 SIG{sig}: answered in {:.1} ms",
+            t0.elapsed().as_secs_f64() * 1e3
+        );
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(code), "{err}");
+        let lines: Vec<&str> = err.lines().collect();
+        assert_eq!(lines.len(), 1, "{err}");
+        assert!(
+            lines[0].starts_with(&format!("ecc-sim: interrupted by {words}: stopped at t = ")),
+            "{err}"
+        );
+        assert!(
+            lines[0].contains("`p` left as it was") && lines[0].contains("`new.csv` not created"),
+            "{err}"
+        );
+        assert_eq!(files_in(&dir), vec!["p"], "no temporary file");
+        assert_eq!(std::fs::read(dir.join("p")).unwrap(), b"previous log");
+    }
+}
+
+/// A FIFO at `--out` of an interrupted kneed run gets a properly ended log: its reader parses it
+/// with the official reader, and the outcome says `interrupted` by which signal.
+#[test]
+fn an_interrupted_kneed_run_ends_its_log_on_a_fifo() {
+    use std::sync::atomic::AtomicUsize;
+    use std::sync::Arc;
+    let dir = temp_dir("kneed-fifo");
+    let fifo = dir.join("pipe");
+    mkfifo(&fifo);
+    let got = Arc::new(AtomicUsize::new(0));
+    let reader = {
+        let (fifo, got) = (fifo.clone(), Arc::clone(&got));
+        std::thread::spawn(move || {
+            let mut f = std::fs::File::open(&fifo).unwrap();
+            let (mut bytes, mut buf) = (Vec::new(), [0u8; 65536]);
+            loop {
+                let n = f.read(&mut buf).unwrap();
+                if n == 0 {
+                    break bytes;
+                }
+                bytes.extend_from_slice(&buf[..n]);
+                got.store(bytes.len(), Ordering::Relaxed);
+            }
+        })
+    };
+    let child = Command::new(env!("CARGO_BIN_EXE_ecc-sim"))
+        .args(["run", "fig12", "--duration", "1e5", "--out", "pipe", "-q"])
+        .current_dir(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Ready: the header and at least one whole chunk have come through.
+    wait_until("a chunk through the FIFO", || {
+        got.load(Ordering::Relaxed) > 100_000
+    });
+    let k = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(k.success());
+    let out = child.wait_with_output().unwrap();
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(
+        err.contains("log `pipe` received the run up to the stop"),
+        "{err}"
+    );
+    let bytes = reader.join().unwrap();
+    let copy = dir.join("copy.mcap");
+    std::fs::write(&copy, &bytes).unwrap();
+    let (counts, outcome) = python_topic_counts(&copy);
+    assert!(counts["/kneed/joint_state"] > 1000, "{counts:?}");
+    assert_eq!(counts["/kneed/outcome"], 1);
+    assert_eq!(outcome["kind"], "interrupted");
+    assert_eq!(outcome["reason"], "sigint");
+    assert_eq!(outcome["walking"], false);
+    use std::os::unix::fs::FileTypeExt;
+    assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo());
+}
+
+/// SIGINT during `fixed-point fig12` with a warm-up of hours: exit 130 and one line.
+#[test]
+fn sigint_stops_the_kneed_fixed_point_warm_up() {
+    let dir = temp_dir("kneed-fp");
+    let started = Instant::now();
+    let child = Command::new(env!("CARGO_BIN_EXE_ecc-sim"))
+        .args(["fixed-point", "fig12", "--warmup", "200000", "-q"])
+        .current_dir(&dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Ready: the process has been working for a while (the warm-up alone takes hours).
+    wait_until("300 ms of work", || {
+        started.elapsed() > Duration::from_millis(300)
+    });
+    let k = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(k.success());
+    let out = child.wait_with_output().unwrap();
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert_eq!(
+        err.trim_end(),
+        "ecc-sim: interrupted by Ctrl-C (SIGINT): stopped during the warm-up walk; nothing was written"
+    );
+    assert!(out.stdout.is_empty());
+    assert!(files_in(&dir).is_empty());
+}

@@ -324,12 +324,8 @@ pub fn load_scenario(name_or_path: &str) -> Result<Scenario, CliError> {
 /// Parses the arguments, runs the command and maps errors to `error: ...` and the exit code.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
-    // The commands that poll for it; the kneed fixed point does not (its Newton iteration has no
-    // poll), so Ctrl-C keeps its default action there (it writes no file).
-    let kneed_fixed_point = matches!(&cli.command, Command::FixedPoint(a) if ecc_sim::kneed::KneedScenario::named(&a.scenario).is_some());
-    if !kneed_fixed_point {
-        interrupt::install();
-    }
+    // Every long computation polls the flag the handlers set.
+    interrupt::install();
     let mut stdout = std::io::stdout().lock();
     let result = match cli.command {
         Command::Run(a) => run::run(&a, &mut stdout),

@@ -1,15 +1,18 @@
 #!/usr/bin/env bash
 # The main job's wake-up latency beside the machine's limit, measured the same way.
 #
-# Runs cyclictest (rt-tests) and then ecc-controller at the same SCHED_FIFO priority, one after
-# the other, under the same load (stress-ng --cpu N, at normal priority), and prints both latency
-# tables (actual wake-up - deadline, 1 ms period) and their ratio. With --runs K the walk is
-# repeated and the number that reached their duration is printed: a walk that stops early is a
-# failure of the job, whatever its latency.
+# Runs cyclictest (rt-tests) beside ecc-controller, at the same time and the same SCHED_FIFO
+# priority, under the same load (stress-ng --cpu N, at normal priority), and prints both latency
+# tables (actual wake-up - deadline, 1 ms period) and their ratio. Side by side, a stall of the
+# machine (a VM's vCPU descheduled by its host) lands in both tables alike; --sequential runs
+# cyclictest once before the walks instead. With --runs K the walk is repeated (each beside its
+# own cyclictest) and the number that reached their duration is printed: a walk that stops early
+# is a failure of the job, whatever its latency.
 #
 #   scripts/rt-check.sh                       # both buses, 60 s each, stress-ng --cpu <cores>
 #   scripts/rt-check.sh --load 0 --duration 20
 #   scripts/rt-check.sh --bus dynamixel --runs 10
+#   scripts/rt-check.sh --sequential          # cyclictest alone first, then the walks
 #
 # Needs root or CAP_SYS_NICE (+ CAP_IPC_LOCK) for SCHED_FIFO; without it both tools run on
 # SCHED_OTHER and the comparison says so.
@@ -20,11 +23,12 @@ duration=60
 load=$(nproc)
 prio=80
 runs=1
+sequential=0
 bin=${ECC_CONTROLLER:-}
 
 usage() {
     sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'
-    echo "options: --bus slcan|dynamixel|both  --duration S  --load N (0: idle)  --priority P  --runs K"
+    echo "options: --bus slcan|dynamixel|both  --duration S  --load N (0: idle)  --priority P  --runs K  --sequential"
     echo "         ECC_CONTROLLER=path uses that binary instead of building target/release/ecc-controller"
 }
 
@@ -35,6 +39,7 @@ while [ $# -gt 0 ]; do
         --load) load=$2; shift 2 ;;
         --priority) prio=$2; shift 2 ;;
         --runs) runs=$2; shift 2 ;;
+        --sequential) sequential=1; shift ;;
         -h|--help) usage; exit 0 ;;
         *) echo "rt-check: unknown argument $1" >&2; usage >&2; exit 2 ;;
     esac
@@ -74,20 +79,36 @@ loadtext=$([ "$load" = 0 ] && echo "idle (nothing started)" || echo "stress-ng -
 echo "rt-check: $(nproc) CPUs, $(uname -r), load: $loadtext, SCHED_FIFO $prio, ${duration} s per run"
 
 # cyclictest: one thread, 1 ms interval, memory locked, histogram in 1 us bins up to 100 ms.
-cyclictest -q -m -t 1 -p "$prio" -i 1000 -D "${duration}s" -h 100000 --histfile="$work/cyclic.hist" \
-    >"$work/cyclic.out" 2>&1 || { echo "rt-check: cyclictest failed:" >&2; cat "$work/cyclic.out" >&2; exit 1; }
+cyclic() {
+    cyclictest -q -m -t 1 -p "$prio" -i 1000 -D "${duration}s" -h 100000 --histfile="$1" \
+        >"$work/cyclic.out" 2>&1 || { echo "rt-check: cyclictest failed:" >&2; cat "$work/cyclic.out" >&2; return 1; }
+}
+if [ "$sequential" = 1 ]; then
+    cyclic "$work/cyclic.hist" || exit 1
+    echo "rt-check: cyclictest ran alone first; the walks follow"
+else
+    echo "rt-check: cyclictest runs beside each walk"
+fi
 
 reached=0
 for b in $buses; do
     for k in $(seq 1 "$runs"); do
         cfg="$work/$b.toml"
         printf '[virtual_robot]\nbus = "%s"\n' "$b" >"$cfg"
+        hist="$work/cyclic.hist"
+        cyclic_pid=
+        if [ "$sequential" = 0 ]; then
+            hist="$work/cyclic.$b.$k.hist"
+            cyclic "$hist" &
+            cyclic_pid=$!
+        fi
         set +e
         "$bin" --config "$cfg" --duration "$duration" --rt-priority "$prio" --no-log --json \
             >"$work/$b.$k.json" 2>"$work/$b.$k.err"
         code=$?
         set -e
-        python3 - "$work/cyclic.hist" "$work/$b.$k.json" "$b" "$k" "$code" "$work/$b.$k.err" <<'EOF'
+        if [ -n "$cyclic_pid" ]; then wait "$cyclic_pid" || exit 1; fi
+        python3 - "$hist" "$work/$b.$k.json" "$b" "$k" "$code" "$work/$b.$k.err" <<'EOF'
 import json, sys
 hist, report, bus, k, code, err = sys.argv[1:]
 

@@ -608,18 +608,45 @@ proptest! {
         close_v(&ks.post.dtheta, &pre.dtheta, 1e-12 * (1.0 + pre.dtheta.amax()), "lock moved dtheta");
         prop_assert!(ks.impulse.abs() < 1e-12 * scale(&p, &pre));
         prop_assert!(knee_strike_energy_change(&m, &pre) == 0.0);
-        // Off the condition the loss grows as the square of the relative rate (Eq. 43).
-        let mut off = pre;
-        off.dtheta[2] += eps;
-        let (l1, l2) = (knee_strike_energy_change(&m, &off), {
-            let mut o2 = pre;
-            o2.dtheta[2] += 2.0 * eps;
-            knee_strike_energy_change(&m, &o2)
-        });
         if eps.abs() > 1e-6 {
-            assert_close(l2 / l1, 4.0, 1e-9, "quadratic loss");
+            quadratic_loss_off_the_lock(&m, &pre, eps);
         }
     }
+}
+
+/// Off the lock condition the loss grows as the square of the relative knee rate (Eq. 43). The
+/// law is exact in the rates the loss sees, `dtheta2 - (dtheta3 + eps)` after rounding; the
+/// rounding of `dtheta3 + eps` alone (an ulp of a rate of ~5 rad/s is ~3e-10 of an eps of
+/// 3e-6) moves their ratio off 2 by more than 1e-9, so the ratio 4 is checked to 1e-7 and the law
+/// itself to 1e-12.
+fn quadratic_loss_off_the_lock(m: &KneedModel, pre: &KneedState, eps: f64) {
+    let shifted = |by: f64| {
+        let mut s = *pre;
+        s.dtheta[2] += by;
+        s
+    };
+    let (off, o2) = (shifted(eps), shifted(2.0 * eps));
+    let (l1, l2) = (
+        knee_strike_energy_change(m, &off),
+        knee_strike_energy_change(m, &o2),
+    );
+    let v = |s: &KneedState| s.dtheta[1] - s.dtheta[2];
+    let ratio = (v(&o2) / v(&off)).powi(2);
+    assert_close(
+        l2 / l1,
+        ratio,
+        1e-12 * ratio,
+        "quadratic loss in the rates as rounded",
+    );
+    assert_close(l2 / l1, 4.0, 1e-7, "quadratic loss");
+}
+
+/// The case proptest found where rounding `dtheta3 + eps` alone put the ratio 1.07e-9 off 4.
+#[test]
+fn quadratic_loss_with_a_rounded_relative_rate() {
+    let m = model(KneedParams::table2());
+    let pre = KneedState::new([0.0; 3], [0.0, 4.802825508367862, 4.802825508367862]);
+    quadratic_loss_off_the_lock(&m, &pre, -3.3237876453941975e-6);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -21,11 +21,11 @@ Usage::
     python examples/plot_figures.py [--out figures/] [--bin target/release/ecc-sim]
 
 Needs numpy and matplotlib (``pip install matplotlib``); draws with the headless Agg backend.
-Every PNG follows the project's output rule (as ``ecc-sim`` does for its files): a new name or a
-regular file is written atomically (a temporary file in the same directory, renamed over it, so
-an interrupted run leaves the old figure or none, never half of one); a device or FIFO is written
-through; a directory where a PNG should go, or an ``--out`` that is not a directory, is refused
-before anything runs (exit status 2).
+Every PNG follows the project's output rule (as ``ecc-sim`` does for its files; ``_figures_io.py``
+next to this script): a new name or a regular file is written atomically (a temporary file in the
+same directory, renamed over it, so an interrupted run leaves the old figure or none, never half of
+one); a device or FIFO is written through; a directory where a PNG should go, or an ``--out`` that
+is not a directory, is refused before anything runs (exit status 2).
 Without ``--bin`` the script uses ``target/release/ecc-sim`` or ``target/debug/ecc-sim`` (under
 ``$CARGO_TARGET_DIR`` when set), else ``cargo run -q -p ecc-sim --release --``.
 """
@@ -47,6 +47,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from _figures_io import check_out, make_out, save  # noqa: E402  (examples/, next to this script)
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -131,42 +132,6 @@ def velocities(ax, d, title="(b) angular velocities"):
 
 def torques(ax, d, title):
     panel(ax, d, [d["u1"], d["u2"]], [r"$u_1$ (ankle)", r"$u_2$ (hip)"], "torque [N m]", title)
-
-
-def refuse(msg: str) -> None:
-    """A bad output path: one `error:` line, exit status 2 (as ecc-sim's own refusals)."""
-    print(f"error: {msg}", file=sys.stderr)
-    sys.exit(2)
-
-
-def check_output(path: Path) -> None:
-    """Refuses, before any work, a PNG path that could only be destroyed or not written."""
-    if path.is_dir():
-        refuse(f"output `{path}` is a directory")
-    if path.exists() and not (path.is_file() or path.is_char_device() or path.is_fifo()):
-        refuse(f"output `{path}` is neither a regular file, a character device nor a FIFO")
-
-
-def save(fig, path: Path) -> None:
-    """Writes `fig` as PNG at `path` by the output rule (see the module docs) and closes it."""
-    if path.exists() and (path.is_char_device() or path.is_fifo()):
-        # Renaming over a device would replace it with a regular file.
-        with open(path, "wb") as f:
-            fig.savefig(f, format="png", dpi=130)
-    else:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                fig.savefig(f, format="png", dpi=130)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            # Ctrl-C included: the temporary file goes, the old figure (if any) stays.
-            Path(tmp).unlink(missing_ok=True)
-            raise
-    plt.close(fig)
-    print(f"wrote {path}")
 
 
 def finish(fig, axes, title: str, path: Path) -> None:
@@ -291,12 +256,8 @@ def main() -> None:
     if unknown:
         sys.exit(f"error: unknown figure(s) {', '.join(unknown)}: choose from {', '.join(ALL_FIGS)}")
     out = Path(a.out)
-    if out.exists() and not out.is_dir():
-        refuse(f"--out `{out}` exists and is not a directory")
-    pngs = [out / f"{f}.png" for f in figs] + ([out / "fig13.png"] if "fig12" in figs else [])
-    for png in pngs:
-        check_output(png)
-    out.mkdir(parents=True, exist_ok=True)
+    check_out(out, [out / f"{f}.png" for f in figs] + ([out / "fig13.png"] if "fig12" in figs else []))
+    make_out(out)
     cmd = find_binary(a.bin)
 
     with tempfile.TemporaryDirectory(prefix="ecc-figures-") as tmp:

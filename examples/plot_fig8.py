@@ -200,7 +200,8 @@ def read_log(path: Path, window: tuple[float, float] | None) -> dict:
             if missing:
                 scenario = meta.get("ecc.run", {}).get("scenario")
                 whose = f" (its metadata names scenario `{scenario}`)" if scenario and scenario != "fig8" else ""
-                refuse(f"log `{path}` is not an ecc-controller log{whose}: no {', '.join(missing)} channel")
+                refuse(f"log `{path}` is not an ecc-controller log{whose}: it lacks the channel"
+                       f"{'s' if len(missing) > 1 else ''} {', '.join(missing)}")
             for topic in [*TICK_TOPICS, *OTHER_TOPICS]:
                 if topic in topics and topics[topic].message_encoding != "json":
                     refuse(f"log `{path}`: {topic} is encoded as `{topics[topic].message_encoding}`, not json")

@@ -54,6 +54,33 @@ def ecc_sim_bin() -> Path:
     return p
 
 
+def _find_ecc_controller() -> Path | None:
+    env = os.environ.get("ECC_CONTROLLER_BIN")
+    if env:
+        p = Path(env)
+        if not p.is_file():
+            pytest.fail(f"ECC_CONTROLLER_BIN={env} is not a file")
+        return p
+    roots = [Path(os.environ["CARGO_TARGET_DIR"])] if os.environ.get("CARGO_TARGET_DIR") else []
+    roots.append(REPO / "target")
+    for root in roots:
+        p = root / "release" / "ecc-controller"
+        if p.is_file():
+            return p
+    return None
+
+
+@pytest.fixture(scope="session")
+def ecc_controller_bin() -> Path:
+    """The release `ecc-controller` binary (set ECC_CONTROLLER_BIN; `make test-python` builds and
+    passes it). Only the release build: a debug build cannot keep the 1 ms loop."""
+    p = _find_ecc_controller()
+    if p is None:
+        pytest.skip("no release ecc-controller binary: build it (cargo build --release --bin ecc-controller) "
+                    "or set ECC_CONTROLLER_BIN")
+    return p
+
+
 @pytest.fixture(scope="session")
 def run_cli(ecc_sim_bin: Path, tmp_path_factory: pytest.TempPathFactory) -> Callable[..., Path]:
     """Runs `ecc-sim ARGS...` in a fresh directory; returns that directory."""

@@ -31,7 +31,8 @@ A file that is not MCAP, is cut short, fails a CRC or lacks a topic of ``ecc-con
 is refused with one ``error:`` line naming what is wrong, exit status 2, before anything is drawn.
 The PNGs follow the project's output rule (``_figures_io.py``): written atomically, a device or
 FIFO written through, a directory where a PNG should go refused before the log is read.
-Memory is about 100 bytes per 1 ms tick of the log (``--window`` reads only its own span).
+Peak memory is about 100 MB and 2 kB per 1 ms tick read (215 MB for a 60 s log, measured);
+``--window`` reads only its own span. Ctrl-C ends it with status 130 and one line.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ import argparse
 import itertools
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -320,6 +322,27 @@ def torque_limits(d: dict) -> list[float] | None:
     return [float(x) for x in lim if x is not None] if all(x is not None for x in lim) else None
 
 
+def envelope(t: np.ndarray, y: np.ndarray, buckets: int = 2000) -> tuple[np.ndarray, np.ndarray]:
+    """`y(t)` cut to the smallest and the largest sample of each of `buckets` runs of samples, in
+    time order: a long log draws as fast as a short one (Agg renders in C, deaf to Ctrl-C), and no
+    peak, jump or excursion is lost at the figure's resolution."""
+    n = len(t)
+    k = -(-n // buckets)
+    if k <= 2:
+        return t, y
+    pad = -n % k
+    yy = np.concatenate([y, np.full(pad, np.nan)]).reshape(-1, k)
+    base = np.arange(yy.shape[0]) * k
+    lo = base + np.where(np.isnan(yy), np.inf, yy).argmin(axis=1)
+    hi = base + np.where(np.isnan(yy), -np.inf, yy).argmax(axis=1)
+    idx = np.unique(np.minimum(np.concatenate([lo, hi]), n - 1))
+    return t[idx], y[idx]
+
+
+def line(ax, t: np.ndarray, y: np.ndarray, **kw) -> None:
+    ax.plot(*envelope(t, y), **kw)
+
+
 def strike_lines(ax, d: dict) -> None:
     """Thin vertical lines at the heel strikes, as in the other figures; a red one where the walk
     stopped early."""
@@ -372,9 +395,9 @@ def plot_fig8(d: dict, path: Path) -> None:
     )):
         strike_lines(ax[k], d)
         for i in range(2):
-            ax[k].plot(t, x[:, i], lw=1.1, color=f"C{i}", label=rf"${sym}_{i + 1}$")
+            line(ax[k], t, x[:, i], lw=1.1, color=f"C{i}", label=rf"${sym}_{i + 1}$")
         for i in range(2):
-            ax[k].plot(t, xd[:, i], lw=0.9, ls="--", color=f"C{i}", alpha=0.8, label=rf"${sym}_{{{i + 1}d}}$ (VIM)")
+            line(ax[k], t, xd[:, i], lw=0.9, ls="--", color=f"C{i}", alpha=0.8, label=rf"${sym}_{{{i + 1}d}}$ (VIM)")
         e = np.abs(x - xd)
         e = e[np.isfinite(e)]
         what, u = (r"\theta", "rad") if k == 0 else (r"\dot\theta", "rad/s")
@@ -419,7 +442,7 @@ def plot_zmp(d: dict, path: Path, heel: float, toe: float, sole_from: str, limit
     strike_lines(a, d)
     a.axhspan(-heel * 1e3, toe * 1e3, color="C2", alpha=0.15, lw=0,
               label=f"sole [-heel, toe] = [{-heel * 1e3:.0f}, {toe * 1e3:+.0f}] mm ({sole_from})")
-    a.plot(t, z, lw=0.9, color="C0", label="ZMP")
+    line(a, t, z, lw=0.9, color="C0", label="ZMP")
     o = s["out"] & np.isfinite(z)
     a.plot(t[o], z[o], ".", ms=2.5, color="C3", label=f"outside ({s['samples']} samples)")
     nc = s["out"] & ~np.isfinite(z)
@@ -452,8 +475,8 @@ def plot_zmp(d: dict, path: Path, heel: float, toe: float, sole_from: str, limit
 
     a = ax[1]
     strike_lines(a, d)
-    a.plot(t, u_stance, lw=0.9, color="C0", label="stance ankle ($u_1$)")
-    a.plot(t, u_swing, lw=0.9, color="C1", label="swing ankle")
+    line(a, t, u_stance, lw=0.9, color="C0", label="stance ankle ($u_1$)")
+    line(a, t, u_swing, lw=0.9, color="C1", label="swing ankle")
     for key, sym, ls in (("u_plus", "u^+", "--"), ("u_minus", "u^-", ":")):
         v = meta_float(params.get(key), nonnegative=False)
         if v is not None:
@@ -467,7 +490,7 @@ def plot_zmp(d: dict, path: Path, heel: float, toe: float, sole_from: str, limit
 
     a = ax[2]
     strike_lines(a, d)
-    a.plot(t, u2, lw=0.9, color="C4", label="hip ($u_2$)")
+    line(a, t, u2, lw=0.9, color="C4", label="hip ($u_2$)")
     if limits is not None:
         for sign in (1, -1):
             a.axhline(sign * limits[HIP], color="C3", lw=0.8, ls="-.", label="torque limit" if sign == 1 else None)
@@ -530,6 +553,11 @@ if __name__ == "__main__":
     try:
         main()
     except KeyboardInterrupt:
-        # save() has removed its temporary file; a figure already written stays whole.
+        # save() has removed its temporary file; a figure already written stays whole. Every file
+        # is closed, so the interpreter's teardown (tens of ms with numpy and matplotlib) is skipped.
         print("interrupted: no figure was left half-written", file=sys.stderr)
-        sys.exit(130)
+        sys.stderr.flush()
+        try:
+            sys.stdout.flush()
+        finally:
+            os._exit(130)

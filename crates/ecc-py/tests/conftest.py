@@ -28,21 +28,27 @@ def installed_wheel() -> None:
     assert Path(ecc._ecc.__file__).suffix in (".so", ".pyd"), ecc._ecc.__file__
 
 
-def _find_ecc_sim() -> Path | None:
-    env = os.environ.get("ECC_SIM_BIN")
+def _find_binary(env_var: str, name: str, profiles: tuple[str, ...]) -> Path | None:
+    """A binary of the workspace: `$env_var` if set (it must exist), else the first of
+    `target/<profile>/<name>` (under `$CARGO_TARGET_DIR` first when set)."""
+    env = os.environ.get(env_var)
     if env:
         p = Path(env)
         if not p.is_file():
-            pytest.fail(f"ECC_SIM_BIN={env} is not a file")
+            pytest.fail(f"{env_var}={env} is not a file")
         return p
     roots = [Path(os.environ["CARGO_TARGET_DIR"])] if os.environ.get("CARGO_TARGET_DIR") else []
     roots.append(REPO / "target")
     for root in roots:
-        for profile in ("release", "debug"):
-            p = root / profile / "ecc-sim"
+        for profile in profiles:
+            p = root / profile / name
             if p.is_file():
                 return p
     return None
+
+
+def _find_ecc_sim() -> Path | None:
+    return _find_binary("ECC_SIM_BIN", "ecc-sim", ("release", "debug"))
 
 
 @pytest.fixture(scope="session")
@@ -55,19 +61,7 @@ def ecc_sim_bin() -> Path:
 
 
 def _find_ecc_controller() -> Path | None:
-    env = os.environ.get("ECC_CONTROLLER_BIN")
-    if env:
-        p = Path(env)
-        if not p.is_file():
-            pytest.fail(f"ECC_CONTROLLER_BIN={env} is not a file")
-        return p
-    roots = [Path(os.environ["CARGO_TARGET_DIR"])] if os.environ.get("CARGO_TARGET_DIR") else []
-    roots.append(REPO / "target")
-    for root in roots:
-        p = root / "release" / "ecc-controller"
-        if p.is_file():
-            return p
-    return None
+    return _find_binary("ECC_CONTROLLER_BIN", "ecc-controller", ("release",))
 
 
 @pytest.fixture(scope="session")

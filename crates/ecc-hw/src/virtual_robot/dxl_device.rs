@@ -35,12 +35,15 @@
 //!
 //! # Timing
 //!
-//! The answer to an instruction of `n` bytes arriving at `now` starts after the instruction's own
-//! wire time at `baud` plus the servo's return delay, and is due when its last byte is on the
-//! wire; several answers (SYNC_READ, broadcast PING) follow each other, each with its own return
-//! delay, as on a real bus. A host that speaks while answers are still on the wire collides with
-//! them on a real half-duplex bus; here the collision is counted and the new answers are
-//! scheduled from the new instruction.
+//! An instruction of `n` bytes arriving at `now` goes on the wire at `now`, or when the host's
+//! previous instruction has left it, whichever is later: a host's UART sends packets written back
+//! to back one after the other (a SYNC_WRITE, then the SYNC_READ of the same tick), however the
+//! pty delivered them. The answer starts after the instruction's own wire time at `baud` plus the
+//! servo's return delay, and is due when its last byte is on the wire; several answers
+//! (SYNC_READ, broadcast PING) follow each other, each with its own return delay, as on a real
+//! bus. A host that speaks while answers are still on the wire collides with them on a real
+//! half-duplex bus; here the collision is counted and the new answers are scheduled from the new
+//! instruction.
 //!
 //! Faults of `[faults]` apply to every status packet of a released plant — feedback (READ /
 //! SYNC_READ / BULK_READ answers) and acknowledgements alike — as on the MIT bus, where they
@@ -303,6 +306,8 @@ pub struct DxlDevice {
     timeout: f64,
     /// Wall time the last scheduled answer ends, s.
     bus_free: f64,
+    /// When the host's last instruction has left the wire (wall time, s).
+    host_free: f64,
     counters: DxlCounters,
     faults: FaultInjector,
     /// The plant's time since its release when the bytes being handled arrived (`None`: held),
@@ -325,6 +330,7 @@ impl DxlDevice {
             rng: Xoshiro256PlusPlus::seed_from_u64(m.seed),
             timeout: m.timeout_ms * 1e-3,
             bus_free: 0.0,
+            host_free: 0.0,
             counters: DxlCounters::default(),
             faults: FaultInjector::new(&cfg.faults, Wire::Binary),
             fault_time: None,
@@ -458,12 +464,16 @@ impl DxlDevice {
         self.servos.iter().position(|s| s.id() == id)
     }
 
-    /// Where the answers to an instruction of `len` bytes arriving at `now` start (module docs).
+    /// Where the answers to an instruction of `len` bytes arriving at `now` start (module docs):
+    /// the end of the instruction on the wire, which it cannot enter before the host's previous
+    /// instruction has left it.
     fn schedule(&mut self, now: f64, len: usize) -> f64 {
         if now < self.bus_free {
             self.counters.collisions += 1;
         }
-        now + wire_time(len, self.cfg.baud)
+        let end = now.max(self.host_free) + wire_time(len, self.cfg.baud);
+        self.host_free = end;
+        end
     }
 
     /// Sends servo `i`'s status packet after its return delay from `*at`, and moves `*at` to its
@@ -807,11 +817,12 @@ mod tests {
     fn ping_read_and_the_factory_table() {
         let mut b = Bench::new(VirtualRobotConfig::default());
         assert_eq!(b.send(1, Instruction::Ping, 0.0), [(1, 0, vec![0xFC, 0x03, 48])]);
-        let all = b.send(BROADCAST_ID, Instruction::Ping, 0.0);
+        // 10 ms later: the first ping and its answer have left the wire.
+        let all = b.send(BROADCAST_ID, Instruction::Ping, 0.01);
         assert_eq!(all.iter().map(|a| a.0).collect::<Vec<_>>(), [1, 2, 3]);
         // Each answer waits its return delay (500 us) after the previous one.
         let due: Vec<u64> = b.out.iter().map(|o| o.due_us).collect();
-        assert_eq!(due[0], (2.5 * 10.0 + 500.0 + 2.5 * 14.0) as u64);
+        assert_eq!(due[0], 10_000 + (2.5 * 10.0 + 500.0 + 2.5 * 14.0) as u64);
         assert_eq!(due[1] - due[0], 500 + 35);
         assert!(b.send(9, Instruction::Ping, 0.0).is_empty());
         let r = b.send(
@@ -893,6 +904,50 @@ mod tests {
             )[0]
             .2,
             [1]
+        );
+    }
+
+    /// A SYNC_WRITE and the SYNC_READ written right after it, delivered in one chunk: the read
+    /// goes on the wire only after the write has left it, so its answers are due the write's wire
+    /// time later than they would be alone — never sooner than a real bus allows.
+    #[test]
+    fn back_to_back_instructions_share_the_wire() {
+        let mut cfg = VirtualRobotConfig::default();
+        cfg.dynamixel.baud = 4_000_000;
+        cfg.dynamixel.return_delay_us = 0;
+        let mut b = Bench::new(cfg);
+        for id in 1..=3 {
+            b.write(id, 11, &[0]);
+            b.write(id, 64, &[1]);
+        }
+        let recs = [1, 0, 0, 2, 0, 0, 3, 0, 0];
+        let sw = Instruction::SyncWrite {
+            address: 102,
+            data: SyncWriteData::new(2, &recs).unwrap(),
+        };
+        let sr = Instruction::SyncRead {
+            address: 126,
+            length: 10,
+            ids: &[1, 2, 3],
+        };
+        let mut buf = [0u8; 128];
+        let n_w = sw.encode(BROADCAST_ID, &mut buf).unwrap();
+        let n_r = sr.encode(BROADCAST_ID, &mut buf[n_w..]).unwrap();
+        let (now, us) = (0.5, |bytes: usize| wire_time(bytes, 4_000_000) * 1e6);
+        let collisions = b.dev.counters().collisions;
+        b.out.clear();
+        let out = &mut b.out;
+        b.dev
+            .feed(&buf[..n_w + n_r], now, &mut b.rt, &mut |o| out.push(o));
+        assert_eq!(b.out.len(), 3);
+        let first = b.out[0].due_us as f64 - now * 1e6;
+        // Write, then read, then the first 21-byte answer, each at its wire time.
+        let want = us(n_w) + us(n_r) + us(21);
+        assert!((first - want).abs() <= 1.0, "{first} us, want {want} us");
+        assert_eq!(
+            b.dev.counters().collisions,
+            collisions,
+            "the host's own packets do not collide"
         );
     }
 

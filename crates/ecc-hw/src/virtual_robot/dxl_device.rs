@@ -38,7 +38,8 @@
 //! An instruction of `n` bytes arriving at `now` goes on the wire at `now`, or when the host's
 //! previous instruction has left it, whichever is later: a host's UART sends packets written back
 //! to back one after the other (a SYNC_WRITE, then the SYNC_READ of the same tick), however the
-//! pty delivered them. The answer starts after the instruction's own wire time at `baud` plus the
+//! pty delivered them (at most a host adapter's transmit buffer, 1 KiB, of its own traffic: a
+//! real writer blocks beyond it; the pty does not, and a flood is not queued further). The answer starts after the instruction's own wire time at `baud` plus the
 //! servo's return delay, and is due when its last byte is on the wire; several answers
 //! (SYNC_READ, broadcast PING) follow each other, each with its own return delay, as on a real
 //! bus. A host that speaks while answers are still on the wire collides with them on a real
@@ -295,6 +296,11 @@ impl Servo {
     }
 }
 
+/// Bytes a host's serial adapter holds for transmission before its writer blocks (the order of
+/// a USB-serial adapter's transmit buffer, e.g. the FT232H's 1 KiB): the most of the host's own
+/// traffic an instruction can wait behind ([`DxlDevice`]'s timing, module docs).
+const HOST_TX_BUFFER: usize = 1024;
+
 /// The three servos and the bus. See the [module docs](self).
 #[derive(Debug, Clone)]
 pub struct DxlDevice {
@@ -471,7 +477,12 @@ impl DxlDevice {
         if now < self.bus_free {
             self.counters.collisions += 1;
         }
-        let end = now.max(self.host_free) + wire_time(len, self.cfg.baud);
+        // The host's backlog is bounded by its adapter's transmit buffer: beyond that a real
+        // write() blocks. The pty never blocks, so a flood would otherwise push every later
+        // answer into the far future.
+        let backlog = wire_time(HOST_TX_BUFFER, self.cfg.baud);
+        let start = now.max(self.host_free.min(now + backlog));
+        let end = start + wire_time(len, self.cfg.baud);
         self.host_free = end;
         end
     }

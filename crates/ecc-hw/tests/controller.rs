@@ -224,4 +224,35 @@ fn bad_motor_configuration_is_refused_before_anything_opens() {
     check("[virtual_robot]\nfifo_priority = 120", "fifo_priority");
     check("[walker]\nmodel = { m_h = -3.0 }", "m_h");
     check("[virtual_robot]\nfeet = { inertia = 0.0 }", "feet.inertia");
+    // The servos' own command timeout: a Bus Watchdog time they can be set to, checked before
+    // the virtual robot starts; the MIT firmware's timeout has no meaning on their bus.
+    check(
+        "[bus]\nmotor_timeout_ms = 30\n[virtual_robot]\nbus = \"dynamixel\"",
+        "bus.motor_timeout_ms",
+    );
+    check(
+        "[bus]\nkind = \"dynamixel\"\nport = \"/dev/ttyUSB9\"\nmotor_timeout_ms = 2560",
+        "bus.motor_timeout_ms",
+    );
+    check(
+        "[virtual_robot]\nbus = \"dynamixel\"\nmotors = { timeout_ms = 20.0 }",
+        "Bus Watchdog",
+    );
+}
+
+/// The in-process MIT motors are set up with the controller's motor timeout (as real ones must
+/// be, in their firmware), unless `[virtual_robot]` says otherwise.
+#[test]
+fn the_virtual_motors_get_the_motor_timeout() {
+    let vr = |t: &str| toml::from_str::<AppConfig>(t).unwrap().virtual_robot().unwrap();
+    assert_eq!(vr("").motors.timeout_ms, 20.0);
+    assert_eq!(vr("[bus]\nmotor_timeout_ms = 0").motors.timeout_ms, 0.0);
+    assert_eq!(vr("[bus]\nmotor_timeout_ms = 7").motors.timeout_ms, 7.0);
+    assert_eq!(
+        vr("[virtual_robot]\nmotors = { timeout_ms = 3.0 }")
+            .motors
+            .timeout_ms,
+        3.0
+    );
+    assert_eq!(vr("[virtual_robot]\nbus = \"dynamixel\"").motors.timeout_ms, 0.0);
 }

@@ -197,3 +197,62 @@ fn a_missing_servo_is_named() {
     let _ = act.disable();
     assert_eq!(vr.truth().enabled, [false; 3]);
 }
+
+/// Issue 13: a host that stalls must not leave the motors pushing. With the Bus Watchdog armed
+/// by `enable` (20 ms, the default), the servos stop when no instruction comes for longer; the
+/// next tick clears and re-arms it and its goal currents act again. Without it the servos keep
+/// the last torque through any silence — what a real X-series servo does too.
+#[test]
+fn the_bus_watchdog_stops_the_servos_while_the_host_is_silent() {
+    let unit = XSeriesUnits::XM430_W350.torque_constant * 2.69e-3;
+    let tau = [0.05, -0.02, 0.03].map(|x| Torque::new(x).unwrap());
+    let mut out = [JointReading::default(); JOINTS];
+    for watchdog_ms in [20u64, 0] {
+        let vr = VirtualRobot::spawn(robot()).unwrap();
+        let path = vr.path().to_str().unwrap().to_string();
+        let mut c = config(0);
+        c.bus_watchdog = Duration::from_millis(watchdog_ms);
+        let mut act = DynamixelActuators::open(&path, 4_000_000, c).unwrap();
+        act.enable().unwrap();
+        assert_eq!(vr.truth().device.timeouts, 0);
+        let mut tick = |act: &mut DynamixelActuators<_>, n: usize| {
+            for _ in 0..n {
+                act.read(&mut out).unwrap();
+                act.command_torque(&tau).unwrap();
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        };
+        tick(&mut act, 30);
+        let applied = |t: &ecc_hw::virtual_robot::Truth| {
+            (0..JOINTS).all(|i| (t.torques[i] - tau[i].get()).abs() <= unit / 2.0 + 1e-12)
+        };
+        let before = vr.truth();
+        assert!(applied(&before), "{:?}", before.torques);
+        // (A loaded machine may have stalled this thread already; only this silence is counted.)
+        // The host falls silent for 80 ms (four watchdog periods).
+        std::thread::sleep(Duration::from_millis(80));
+        let silent = vr.truth();
+        if watchdog_ms == 0 {
+            assert_eq!(silent.device.timeouts, 0);
+            assert!(applied(&silent), "without a watchdog the servos keep pushing");
+        } else {
+            assert_eq!(
+                silent.device.timeouts - before.device.timeouts,
+                3,
+                "every servo stopped"
+            );
+            assert_eq!(silent.torques, [0.0; JOINTS]);
+        }
+        let rearms = act.stats().watchdog_rearms;
+        tick(&mut act, 5);
+        let back = vr.truth();
+        assert!(applied(&back), "the goal currents act again: {:?}", back.torques);
+        if watchdog_ms > 0 {
+            assert!(act.stats().watchdog_rearms > rearms, "re-armed after the gap");
+        } else {
+            assert_eq!(act.stats().watchdog_rearms, 0);
+        }
+        act.disable().unwrap();
+        vr.stop();
+    }
+}

@@ -158,13 +158,21 @@ struct StallRun {
 /// the 1 ms grid, read the replies to the previous write, tick with the measured period and
 /// `runner::reply_age`, write; the plant holds each write's torques until the next write, and
 /// answers each write with its state then. One stall of `stall_ms` starts at the first tick at
-/// or after `at` s.
-fn walk_with_stall(mismatch: f64, stall: Stall, stall_ms: u64, at: f64, seconds: f64) -> StallRun {
+/// or after `at` s. The motors drop a command older than `timeout` s (infinite: never).
+fn walk_with_stall(
+    mismatch: f64,
+    stall: Stall,
+    stall_ms: u64,
+    at: f64,
+    seconds: f64,
+    timeout: f64,
+) -> StallRun {
     const MS: u64 = 1_000_000;
     let cfg = WalkerConfig::default();
     let x0 = CompassState::new(cfg.theta0, cfg.dtheta0);
     let mut walker = Walker::new(cfg).unwrap();
     let mut m = Machine::new(mismatched(mismatch), x0);
+    m.command_timeout = timeout;
     let (mut wake_prev, mut written) = (0u64, 0u64);
     let mut deadline = MS;
     let mut reply = m.readings();
@@ -218,7 +226,9 @@ fn walk_with_stall(mismatch: f64, stall: Stall, stall_ms: u64, at: f64, seconds:
 /// fresh replies were a whole period old, and the walker carried the foot's angle forward over
 /// the stall. With the replies' real age (`runner::reply_age`) no stall here moves the foot more
 /// than a walk without stalls does (max |psi| 0.026 rad, 1.3 rad/s); with the old rule the same
-/// runs reached 0.69 rad and 44 rad/s, and 7 of 60 did not finish.
+/// runs reached 0.69 rad and 44 rad/s, and 7 of 60 did not finish. The same holds whether the
+/// motors keep the last command through the stall or drop it after their command timeout (20 or
+/// 5 ms: the DYNAMIXEL Bus Watchdog's shortest, and an MIT firmware's `CAN_TIMEOUT`).
 #[test]
 fn a_stall_of_thirty_or_sixty_ms_mid_step_does_not_lose_the_swing_foot() {
     for p in [-0.10, 0.0, 0.10] {
@@ -247,18 +257,20 @@ fn a_stall_of_thirty_or_sixty_ms_mid_step_does_not_lose_the_swing_foot() {
             let at = 0.5 * (strikes[w] + strikes[w + 1]);
             for stall in [Stall::Wake, Stall::Compute] {
                 for ms in [30, 60] {
-                    let r = walk_with_stall(p, stall, ms, at, 8.0);
-                    let what = format!("mismatch {p:+.2}, {stall:?} stall of {ms} ms at {at:.3} s");
-                    eprintln!(
-                        "{what}: {} steps, max |psi_swing| {:.4} rad, max |dpsi_swing| {:.2} rad/s",
-                        r.steps, r.max_psi, r.max_dpsi
-                    );
-                    assert!(r.end.is_none(), "{what}: {}", r.end.unwrap());
-                    assert!(
-                        r.max_psi < 0.05 && r.max_dpsi < 3.0,
-                        "{what}: the swing foot was lost"
-                    );
-                    assert!(r.steps >= 9, "{what}: {} steps", r.steps);
+                    for timeout in [f64::INFINITY, 20e-3, 5e-3] {
+                        let r = walk_with_stall(p, stall, ms, at, 8.0, timeout);
+                        let what = format!("mismatch {p:+.2}, {stall:?} stall of {ms} ms at {at:.3} s, motor timeout {:.0} ms", timeout * 1e3);
+                        eprintln!(
+                            "{what}: {} steps, max |psi_swing| {:.4} rad, max |dpsi_swing| {:.2} rad/s",
+                            r.steps, r.max_psi, r.max_dpsi
+                        );
+                        assert!(r.end.is_none(), "{what}: {}", r.end.unwrap());
+                        assert!(
+                            r.max_psi < 0.05 && r.max_dpsi < 3.0,
+                            "{what}: the swing foot was lost"
+                        );
+                        assert!(r.steps >= 9, "{what}: {} steps", r.steps);
+                    }
                 }
             }
         }
@@ -347,4 +359,62 @@ fn the_watchdog_counts_unanswered_periods_and_names_a_late_loop() {
     w.set_loop_timing(1e-3, 31e-3);
     assert!(w.tick(&r, Fresh(0b111), 31e-3, 1e-3).fault.is_none());
     fresh_ticks(&mut w, 5);
+}
+
+/// A measurement, not a check (run with `--ignored --nocapture`; BENCHMARKS.md has its table):
+/// one stall of 30 or 60 ms, of either kind, starting at 25 evenly spaced times in the stall's
+/// length before two heel strikes, so that the strike falls inside it; per motor command timeout
+/// (none, 20, 10, 5, 3 ms) and mismatch, how many runs ended early (a safety stop or a fall
+/// within 6 s) and how many lost the swing foot (|psi| > 0.1 rad or |dpsi| > 5 rad/s). Across a
+/// heel strike the held torques act on legs that have swapped roles, which no controller-side
+/// rule can undo; the motors' timeout shortens that, and the rest is the walker's recovery.
+#[test]
+#[ignore = "a measurement; prints its table"]
+fn measure_a_stall_across_heel_strike() {
+    for timeout in [f64::INFINITY, 20e-3, 10e-3, 5e-3, 3e-3] {
+        for p in [-0.10, 0.0, 0.10] {
+            let mut strikes = Vec::new();
+            {
+                let cfg = WalkerConfig::default();
+                let x0 = CompassState::new(cfg.theta0, cfg.dtheta0);
+                let mut walker = Walker::new(cfg).unwrap();
+                let mut m = Machine::new(mismatched(p), x0);
+                let mut tau = [0.0; 3];
+                let mut t = 0.0;
+                while strikes.len() < 8 && t < 10.0 {
+                    t += 1e-3;
+                    let r = m.readings();
+                    assert!(m.run(&tau, 1e-3));
+                    let out = walker.tick(&r, Fresh(0b111), 1e-3, 1e-3);
+                    if out.sample.heel_strike {
+                        strikes.push(t);
+                    }
+                    tau = out.torques.map(|t| t.get());
+                }
+            }
+            let (mut lost, mut ended, mut n) = (0, 0, 0);
+            let (mut worst_psi, mut worst_dpsi) = (0.0f64, 0.0f64);
+            for w in [3usize, 5] {
+                for ms in [30u64, 60] {
+                    for stall in [Stall::Wake, Stall::Compute] {
+                        for k in 0..25 {
+                            let at = strikes[w] - (ms as f64) * 1e-3
+                                + (k as f64 + 0.5) * (ms as f64) * 1e-3 / 25.0;
+                            let r = walk_with_stall(p, stall, ms, at, 6.0, timeout);
+                            n += 1;
+                            if r.end.is_some() || r.steps < 7 {
+                                ended += 1;
+                            }
+                            if r.max_psi > 0.1 || r.max_dpsi > 5.0 {
+                                lost += 1;
+                            }
+                            worst_psi = worst_psi.max(r.max_psi);
+                            worst_dpsi = worst_dpsi.max(r.max_dpsi);
+                        }
+                    }
+                }
+            }
+            eprintln!("timeout {:.0} ms, p {p:+.2}: {n} runs, {ended} ended early, {lost} lost foot (psi>0.1 or dpsi>5), worst psi {worst_psi:.3} dpsi {worst_dpsi:.2}", timeout*1e3);
+        }
+    }
 }

@@ -56,6 +56,11 @@ pub struct BusConfig {
     pub baud: u32,
     /// DYNAMIXEL Return Delay Time written at enable, µs (0..=508).
     pub return_delay_us: u16,
+    /// DYNAMIXEL Bus Watchdog written at enable, ms: a servo that hears nothing for this long
+    /// stops (0: off; a multiple of 20 up to 2540). The in-process virtual robot's MIT motors
+    /// get the same command timeout (the firmware's `CAN_TIMEOUT`, which real MIT motors take
+    /// from their own setup menu, not over CAN).
+    pub motor_timeout_ms: u32,
 }
 
 impl Default for BusConfig {
@@ -70,6 +75,7 @@ impl Default for BusConfig {
             reply_timeout_ms: 100,
             baud: 4_000_000,
             return_delay_us: 0,
+            motor_timeout_ms: 20,
         }
     }
 }
@@ -379,6 +385,14 @@ impl AppConfig {
         c.baud = self.bus.baud;
         c.return_delay_us = self.bus.return_delay_us;
         c.reply_timeout = Duration::from_millis(self.bus.reply_timeout_ms.max(1));
+        let ms = self.bus.motor_timeout_ms;
+        if !ms.is_multiple_of(20) || ms > 2540 {
+            return Err(err(format!(
+                "bus.motor_timeout_ms: {ms} ms is no DYNAMIXEL Bus Watchdog time (0 = off, or a multiple \
+                 of 20 up to 2540)"
+            )));
+        }
+        c.bus_watchdog = Duration::from_millis(ms.into());
         Ok(c)
     }
 
@@ -403,6 +417,16 @@ impl AppConfig {
         }
         if let Some(m) = self.mismatch {
             vr.mismatch = m;
+        }
+        // The robot's MIT motors are set up with the controller's command timeout, as the
+        // README asks of real ones (their firmware's CAN_TIMEOUT), unless the table says.
+        let timeout_set = self
+            .virtual_robot_table
+            .get("motors")
+            .and_then(|m| m.get("timeout_ms"))
+            .is_some();
+        if vr.bus == VirtualBus::Slcan && !timeout_set {
+            vr.motors.timeout_ms = f64::from(self.bus.motor_timeout_ms);
         }
         match self.realtime.options().fifo_priority {
             Some(p) if vr.fifo_priority != 0 && vr.fifo_priority <= p => vr.fifo_priority = (p + 1).min(99),

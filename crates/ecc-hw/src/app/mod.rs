@@ -21,6 +21,9 @@
 //! host_id = 0                  # the CAN id the motors reply on
 //! baud = 4000000               # dynamixel bus baud
 //! return_delay_us = 0          # dynamixel Return Delay Time written at enable
+//! motor_timeout_ms = 20        # the motors' own command timeout: dynamixel Bus Watchdog (0: off,
+//!                              # multiples of 20); the virtual robot's MIT motors too. Set real
+//!                              # MIT motors' CAN timeout to match in their firmware's setup menu
 //!
 //! [[motors]]                   # one per joint: hip, ankle_a, ankle_b (robot.rs conventions)
 //! joint = "hip"

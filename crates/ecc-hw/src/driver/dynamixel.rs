@@ -11,6 +11,7 @@
 //! | Return Delay Time | 9 | 1 | EEPROM, unit 2 µs |
 //! | Operating Mode | 11 | 1 | EEPROM; 0 = current control |
 //! | Torque Enable | 64 | 1 | EEPROM items are writable only with torque off |
+//! | Bus Watchdog | 98 | 1 | 0 off / clears its error, 1–127 × 20 ms, −1 tripped (firmware ≥ 38) |
 //! | Goal Current | 102 | 2 | signed, [`XSeriesUnits::current_unit_ma`] |
 //! | Present Current / Velocity / Position | 126 / 128 / 132 | 2 / 4 / 4 | signed |
 //!
@@ -21,10 +22,22 @@
 //! have arrived. A servo that did not answer before the next SYNC_READ is counted in
 //! [`DxlStats::missing_replies`] — never an error: the loop's watchdog sees the stale joint.
 //!
-//! [`Actuators::enable`] per servo: PING (model number), Torque Enable 0, Return Delay Time,
-//! Operating Mode 0, Goal Current 0, Torque Enable 1 — each WRITE waiting for its status packet
-//! (Status Return Level 2, the factory default, is assumed). [`Actuators::disable`]: a
-//! SYNC_WRITE of zero current, then Torque Enable 0 to each servo. [`Actuators::set_zero`] reads
+//! [`Actuators::enable`] per servo: PING (model number), Torque Enable 0, Bus Watchdog 0 (clears
+//! an error left by an earlier run), Return Delay Time, Operating Mode 0, Goal Current 0, Torque
+//! Enable 1, then Bus Watchdog [`DynamixelConfig::bus_watchdog`] — each WRITE waiting for its
+//! status packet (Status Return Level 2, the factory default, is assumed). [`Actuators::disable`]:
+//! a SYNC_WRITE of zero current, then Torque Enable 0 and Bus Watchdog 0 to each servo.
+//!
+//! # The servos' own timeout
+//!
+//! The Bus Watchdog makes a servo stop (zero current) when no instruction has reached it for the
+//! set time: if the host hangs, crashes or stalls, the motors do not keep its last torques. A
+//! tripped watchdog makes the goal items read-only until it is cleared, and a SYNC_WRITE has no
+//! answer to say so; so when the gap since the driver's last instruction is within
+//! [`WATCHDOG_MARGIN`] of the watchdog time, `command_torque` first clears and re-arms it (two
+//! SYNC_WRITEs of item 98, counted in [`DxlStats::watchdog_rearms`]), and its goal currents
+//! take effect again. A gap short of that leaves the watchdog armed (the margin covers the
+//! port's latency on both sides). [`Actuators::set_zero`] reads
 //! each Present Position and keeps it as the servo's zero in the driver (Homing Offset is
 //! EEPROM, writable only with torque off, and would survive a power cycle).
 //!
@@ -95,6 +108,8 @@ pub mod addr {
     pub const STATUS_RETURN_LEVEL: u16 = 68;
     /// Hardware Error Status (1 byte, R).
     pub const HARDWARE_ERROR_STATUS: u16 = 70;
+    /// Bus Watchdog (1 byte, 20 ms per unit; -1 once tripped).
+    pub const BUS_WATCHDOG: u16 = 98;
     /// Goal Current (2 bytes, signed).
     pub const GOAL_CURRENT: u16 = 102;
     /// Present Current (2 bytes, signed, R).
@@ -249,7 +264,17 @@ pub struct DynamixelConfig {
     pub tx_timeout: Duration,
     /// Most bytes one `read` takes from the port. Default 4096.
     pub max_bytes_per_read: usize,
+    /// Bus Watchdog written at enable: the servos stop when no instruction reached them for
+    /// this long (module docs). A multiple of 20 ms up to 2 540 ms; zero leaves it off.
+    /// Default 20 ms.
+    pub bus_watchdog: Duration,
 }
+
+/// How close to the Bus Watchdog time a gap in the driver's output may come before
+/// `command_torque` clears and re-arms it: the port's latency on both sides, with room.
+pub const WATCHDOG_MARGIN: Duration = Duration::from_millis(5);
+/// One unit of Bus Watchdog.
+const WATCHDOG_UNIT: Duration = Duration::from_millis(20);
 
 impl DynamixelConfig {
     /// The servos with default settings.
@@ -262,6 +287,7 @@ impl DynamixelConfig {
             reply_timeout: Duration::from_millis(100),
             tx_timeout: Duration::from_micros(500),
             max_bytes_per_read: 4096,
+            bus_watchdog: WATCHDOG_UNIT,
         }
     }
 
@@ -382,6 +408,12 @@ fn baud_rates() -> String {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum ConfigError {
+    /// A Bus Watchdog time the servos cannot be set to.
+    #[error("DYNAMIXEL Bus Watchdog {ms} ms: must be 0 (off) or a multiple of 20 ms up to 2540 ms")]
+    BadWatchdog {
+        /// The time given, ms.
+        ms: u128,
+    },
     /// No servos.
     #[error("DYNAMIXEL driver configured without servos")]
     NoServos,
@@ -549,6 +581,8 @@ pub struct DxlStats {
     pub tx_timeouts: u64,
     /// `read` calls that stopped at `max_bytes_per_read` with bytes left.
     pub drain_limit_hits: u64,
+    /// Ticks that cleared and re-armed the Bus Watchdog after a gap in the output (module docs).
+    pub watchdog_rearms: u64,
 }
 
 /// One validated servo.
@@ -592,6 +626,11 @@ pub struct DynamixelActuators<P> {
     /// `by_id[id]` is the servo's index + 1, 0 for none.
     by_id: [u8; 256],
     return_delay_units: u8,
+    /// Bus Watchdog units (20 ms); 0: off.
+    watchdog_units: u8,
+    /// When the last instruction packet was queued: the servos' watchdog clock, as far as the
+    /// host can tell.
+    last_instruction: Option<Instant>,
     reply_timeout: Duration,
     tx_timeout: Duration,
     max_bytes_per_read: usize,
@@ -661,6 +700,9 @@ impl<P: Read + Write> DynamixelActuators<P> {
             servos,
             by_id,
             return_delay_units: (config.return_delay_us / 2).min(254) as u8,
+            // Validated: a whole number of units, at most 127.
+            watchdog_units: (config.bus_watchdog.as_millis() / WATCHDOG_UNIT.as_millis()) as u8,
+            last_instruction: None,
             reply_timeout: config.reply_timeout,
             tx_timeout: config.tx_timeout,
             max_bytes_per_read: config.max_bytes_per_read.max(1),
@@ -733,6 +775,7 @@ impl<P: Read + Write> DynamixelActuators<P> {
             .queue(|out| instruction.encode(id, out))
             .map_err(|_| DynamixelError::TransmitTimeout)?;
         self.stats.packets_tx += 1;
+        self.last_instruction = Some(Instant::now());
         Ok(())
     }
 
@@ -906,6 +949,8 @@ impl<P: Read + Write> DynamixelActuators<P> {
             self.servos[i].model_number = Some(u16::from_le_bytes([lo, hi]));
         }
         self.write_item(i, addr::TORQUE_ENABLE, &[0], "Torque Enable 0")?;
+        // A watchdog tripped in an earlier run keeps the goal items read-only until cleared.
+        self.write_item(i, addr::BUS_WATCHDOG, &[0], "Bus Watchdog 0")?;
         let delay = self.return_delay_units;
         self.write_item(i, addr::RETURN_DELAY_TIME, &[delay], "Return Delay Time")?;
         self.write_item(
@@ -915,7 +960,35 @@ impl<P: Read + Write> DynamixelActuators<P> {
             "Operating Mode 0",
         )?;
         self.write_item(i, addr::GOAL_CURRENT, &0i16.to_le_bytes(), "Goal Current 0")?;
-        self.write_item(i, addr::TORQUE_ENABLE, &[1], "Torque Enable 1")
+        self.write_item(i, addr::TORQUE_ENABLE, &[1], "Torque Enable 1")?;
+        if self.watchdog_units > 0 {
+            let units = self.watchdog_units;
+            self.write_item(i, addr::BUS_WATCHDOG, &[units], "Bus Watchdog")?;
+        }
+        Ok(())
+    }
+
+    /// Whether the gap since the last instruction may have tripped the servos' Bus Watchdog.
+    fn watchdog_may_have_tripped(&self) -> bool {
+        if self.watchdog_units == 0 {
+            return false;
+        }
+        let set = WATCHDOG_UNIT * u32::from(self.watchdog_units);
+        let margin = WATCHDOG_MARGIN.min(set / 4);
+        self.last_instruction.is_none_or(|t| t.elapsed() + margin >= set)
+    }
+
+    /// Queues a SYNC_WRITE of one byte at `address` to every servo.
+    fn queue_byte_to_all(&mut self, address: u16, value: u8) -> Result<(), DynamixelError> {
+        let mut records = [0u8; 2 * MAX_SERVOS];
+        let mut n = 0;
+        for s in &self.servos {
+            records[n..n + 2].copy_from_slice(&[s.id, value]);
+            n += 2;
+        }
+        // Whole 2-byte records by construction.
+        let data = SyncWriteData::new(1, &records[..n]).ok_or(DynamixelError::TransmitTimeout)?;
+        self.queue(BROADCAST_ID, &Instruction::SyncWrite { address, data })
     }
 
     fn all(&self) -> u32 {
@@ -957,6 +1030,10 @@ fn validate(config: &DynamixelConfig) -> Result<Vec<Servo>, ConfigError> {
     }
     if n > MAX_SERVOS {
         return Err(ConfigError::TooManyServos { count: n });
+    }
+    let w = config.bus_watchdog;
+    if !w.as_nanos().is_multiple_of(WATCHDOG_UNIT.as_nanos()) || w > WATCHDOG_UNIT * 127 {
+        return Err(ConfigError::BadWatchdog { ms: w.as_millis() });
     }
     if !BAUD_RATES.contains(&config.baud) {
         return Err(ConfigError::UnsupportedBaud { baud: config.baud });
@@ -1064,6 +1141,11 @@ impl<P: Read + Write> Actuators for DynamixelActuators<P> {
             if let Err(e) = self.write_item(i, addr::TORQUE_ENABLE, &[0], "Torque Enable 0") {
                 first.get_or_insert(e);
             }
+            if self.watchdog_units > 0 {
+                if let Err(e) = self.write_item(i, addr::BUS_WATCHDOG, &[0], "Bus Watchdog 0") {
+                    first.get_or_insert(e);
+                }
+            }
         }
         first.map_or(Ok(()), Err)
     }
@@ -1118,6 +1200,13 @@ impl<P: Read + Write> Actuators for DynamixelActuators<P> {
             }
             // Finite (Torque is) and clamped into the i16 range.
             *r = want.clamp(-limit, limit) as i16;
+        }
+        if self.watchdog_may_have_tripped() {
+            // Clear (0), then arm again: the goal currents that follow are taken.
+            let units = self.watchdog_units;
+            self.queue_byte_to_all(addr::BUS_WATCHDOG, 0)?;
+            self.queue_byte_to_all(addr::BUS_WATCHDOG, units)?;
+            self.stats.watchdog_rearms += 1;
         }
         self.queue_goal_currents(raw.into_iter())?;
         let mut ids = [0u8; MAX_SERVOS];
@@ -1333,11 +1422,76 @@ mod tests {
         assert_eq!(d.warnings().len(), 1);
     }
 
+    /// The instructions one `command_torque` wrote, as (instruction, address, records).
+    fn ticks_packets(d: &mut DynamixelActuators<Script>) -> Vec<(u8, Vec<u8>)> {
+        let mut p = PacketParser::<256>::new();
+        p.push(&std::mem::take(&mut d.port.get_mut().output));
+        let mut got = Vec::new();
+        while let Some(Ok(pk)) = p.next_packet() {
+            got.push((pk.instruction, pk.params.to_vec()));
+        }
+        got
+    }
+
+    /// After a gap within `WATCHDOG_MARGIN` of the Bus Watchdog time (the servos may have
+    /// stopped, their goal items read-only), the tick clears and re-arms the watchdog before its
+    /// goal currents; on time it sends only the goal currents and the feedback request.
+    #[test]
+    fn a_gap_in_the_output_rearms_the_bus_watchdog() {
+        let tau = [Torque::ZERO; 3];
+        let rearm = |units: u8| {
+            vec![
+                (inst::SYNC_WRITE, vec![98, 0, 1, 0, 1, 0, 2, 0, 3, 0]),
+                (inst::SYNC_WRITE, vec![98, 0, 1, 0, 1, units, 2, units, 3, units]),
+            ]
+        };
+        // 2540 ms (127 units): no gap between two calls comes near it.
+        let mut c = config(&[1, 2, 3]);
+        c.bus_watchdog = Duration::from_millis(2540);
+        let mut d = DynamixelActuators::new(Script::default(), c).unwrap();
+        d.command_torque(&tau).unwrap();
+        let first = ticks_packets(&mut d);
+        assert_eq!(first.len(), 4, "nothing sent yet: the first tick arms it");
+        assert_eq!(first[..2], rearm(127)[..]);
+        assert_eq!(first[2].0, inst::SYNC_WRITE);
+        assert_eq!(first[2].1[..2], [102, 0]);
+        assert_eq!(first[3].0, inst::SYNC_READ);
+        d.command_torque(&tau).unwrap();
+        let next = ticks_packets(&mut d);
+        assert_eq!(
+            next.len(),
+            2,
+            "on time: goal currents and the feedback request only"
+        );
+        assert_eq!(d.stats().watchdog_rearms, 1);
+        // 20 ms: a gap of 16 ms is within the 5 ms margin.
+        let mut c = config(&[1, 2, 3]);
+        c.bus_watchdog = Duration::from_millis(20);
+        let mut d = DynamixelActuators::new(Script::default(), c).unwrap();
+        d.command_torque(&tau).unwrap();
+        ticks_packets(&mut d);
+        std::thread::sleep(Duration::from_millis(16));
+        d.command_torque(&tau).unwrap();
+        let late = ticks_packets(&mut d);
+        assert_eq!(late.len(), 4);
+        assert_eq!(late[..2], rearm(1)[..]);
+        assert_eq!(d.stats().watchdog_rearms, 2);
+        // Times the servos cannot be set to are refused by name.
+        for ms in [10, 30, 2560] {
+            let mut c = config(&[1]);
+            c.bus_watchdog = Duration::from_millis(ms);
+            let e = DynamixelActuators::new(Script::default(), c).unwrap_err();
+            assert!(e.to_string().contains("Bus Watchdog"), "{e}");
+        }
+    }
+
     #[test]
     fn a_tick_on_the_wire_and_its_feedback() {
         let mut c = config(&[1, 2, 3]);
         c.servos[1].direction = Direction::Negative;
         c.servos[2].offset_rad = 0.5;
+        // The plain tick; the Bus Watchdog's part is `a_gap_in_the_output_rearms_the_bus_watchdog`.
+        c.bus_watchdog = Duration::ZERO;
         let mut d = DynamixelActuators::new(Script::default(), c).unwrap();
         let kt_unit = XSeriesUnits::XM430_W350.torque_constant * 2.69e-3;
         let tau = [

@@ -40,7 +40,8 @@
 //! temperature = 30.0     # reported in 8-byte replies, deg C
 //! direction = [1, 1, 1]  # motor sense relative to the joint convention (robot.rs)
 //! offset = [0.0, 0.0, 0.0]   # raw encoder reading at joint zero, rad
-//! timeout_ms = 0.0       # no command for this long zeroes a motor's command (0: off)
+//! timeout_ms = 0.0       # MIT only: no command for this long zeroes a motor's command, as the
+//!                       # firmware's CAN_TIMEOUT (0: off); DYNAMIXEL servos use Bus Watchdog (98)
 //!
 //! [adapter]
 //! tx_ack = true          # answer each t/T frame with z/Z (Lawicel)
@@ -510,6 +511,14 @@ impl VirtualRobotConfig {
         check("fifo_priority", f64::from(self.fifo_priority), 0.0, 99.0, "")?;
         if self.bus == VirtualBus::Dynamixel {
             use crate::driver::dynamixel::hardware_error;
+            if self.motors.timeout_ms != 0.0 {
+                return Err(ConfigError::invalid(
+                    "motors.timeout_ms",
+                    "is the MIT firmware's CAN timeout; a DYNAMIXEL servo's command timeout is its \
+                     Bus Watchdog (98), which the host sets (the controller's dynamixel.bus_watchdog_ms)"
+                        .to_string(),
+                ));
+            }
             let code = self.faults.error.as_ref().map_or(1, |e| e.code.unwrap_or(1));
             if code & !hardware_error::ALL != 0 {
                 return Err(ConfigError::invalid(

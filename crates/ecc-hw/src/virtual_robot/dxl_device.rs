@@ -29,9 +29,21 @@
 //! and the joint feels `direction · τ_m`. In any other mode, or with torque off, the servo is
 //! limp. Present Position is `direction · q + offset` in 4096 counts per turn (multi-turn, as
 //! X-series report outside position mode), Present Velocity in 0.229 rpm units (plus the
-//! configured Gaussian noise). `motors.timeout_ms` zeroes a servo's goal current when no goal
-//! current was written for that long. The plant is released at the first Goal Current write
-//! while all three servos have torque on in current mode.
+//! configured Gaussian noise). The plant is released at the first Goal Current write while all
+//! three servos have torque on in current mode.
+//!
+//! # Bus Watchdog (98)
+//!
+//! A servo's only command timeout is its Bus Watchdog, set by the host as on the real servo
+//! (X-series e-manual, firmware ≥ 38): `0` off (and clears the error), `1..=127` arms it in units
+//! of 20 ms, other values are a Data Range error. While torque is on, a servo that receives no
+//! instruction packet (addressed to it or broadcast: SYNC_WRITE and SYNC_READ count) for longer
+//! than the set time stops — its goal current becomes 0 — and the item reads `-1` (0xFF). From
+//! then on a write that touches a goal item (Goal PWM 100 … Goal Position 116) is refused with a
+//! Data Range error (silently inside a SYNC_WRITE), until the host writes 0 to the item. So a
+//! host that was late must clear and re-arm the watchdog before its goal currents take effect
+//! again; the servos do not forgive it. (`motors.timeout_ms`, the MIT firmware's `CAN_TIMEOUT`,
+//! has no meaning on this bus and is refused with it.)
 //!
 //! # Timing
 //!
@@ -103,7 +115,7 @@ pub struct DxlCounters {
     pub unknown_id: u64,
     /// Instructions that arrived while answers were still on the wire.
     pub collisions: u64,
-    /// Goal currents zeroed by `motors.timeout_ms`.
+    /// Bus Watchdog errors (a servo stopped: no instruction for longer than its item 98).
     pub timeouts: u64,
 }
 
@@ -169,18 +181,26 @@ const OPERATING_MODE: usize = 11;
 const CURRENT_LIMIT: usize = 38;
 const TORQUE_ENABLE: usize = 64;
 const STATUS_RETURN_LEVEL: usize = 68;
+const BUS_WATCHDOG: usize = 98;
+/// The goal items (Goal PWM 100 … Goal Position 116), read-only while the Bus Watchdog is in error.
+const GOALS: core::ops::Range<usize> = 100..120;
+/// One unit of Bus Watchdog, s.
+const WATCHDOG_UNIT: f64 = 0.02;
+/// Bus Watchdog's error value (`-1`).
+const WATCHDOG_ERROR: u8 = 0xFF;
 const GOAL_CURRENT: usize = 102;
 const EEPROM_END: usize = 64;
 
-/// One virtual servo: its control table and the wall time of its last goal current.
+/// One virtual servo: its control table and the wall time of the last instruction it received.
 #[derive(Debug, Clone)]
 struct Servo {
     table: [u8; TABLE_LEN],
     direction: f64,
     /// Raw reading at joint zero, rad.
     offset: f64,
-    last_command: f64,
-    timed_out: bool,
+    /// Wall time of the last instruction packet addressed to it (or broadcast), s: the Bus
+    /// Watchdog's clock.
+    last_instruction: f64,
 }
 
 impl Servo {
@@ -206,8 +226,7 @@ impl Servo {
             table: t,
             direction: if direction < 0 { -1.0 } else { 1.0 },
             offset,
-            last_command: 0.0,
-            timed_out: false,
+            last_instruction: 0.0,
         }
     }
 
@@ -276,6 +295,10 @@ impl Servo {
             }
             a += size;
         }
+        // A Bus Watchdog error makes the goal items read-only until the item is cleared.
+        if self.table[BUS_WATCHDOG] == WATCHDOG_ERROR && start < GOALS.end && GOALS.start < end {
+            return Err(ErrorNumber::DataRange);
+        }
         let mut next = self.table;
         next[start..end].copy_from_slice(data);
         if !matches!(next[OPERATING_MODE], 0 | 1 | 3 | 4 | 5 | 16)
@@ -283,6 +306,7 @@ impl Servo {
             || next[STATUS_RETURN_LEVEL] > 2
             || next[RETURN_DELAY] > 254
             || next[ID] > MAX_ID
+            || (next[BUS_WATCHDOG] != self.table[BUS_WATCHDOG] && next[BUS_WATCHDOG] > 127)
         {
             return Err(ErrorNumber::DataRange);
         }
@@ -309,7 +333,6 @@ pub struct DxlDevice {
     cfg: DynamixelServosConfig,
     noise: f64,
     rng: Xoshiro256PlusPlus,
-    timeout: f64,
     /// Wall time the last scheduled answer ends, s.
     bus_free: f64,
     /// When the host's last instruction has left the wire (wall time, s).
@@ -334,7 +357,6 @@ impl DxlDevice {
             cfg: d,
             noise: m.velocity_noise,
             rng: Xoshiro256PlusPlus::seed_from_u64(m.seed),
-            timeout: m.timeout_ms * 1e-3,
             bus_free: 0.0,
             host_free: 0.0,
             counters: DxlCounters::default(),
@@ -398,15 +420,18 @@ impl DxlDevice {
         };
     }
 
-    /// Periodic work at wall time `now`: goal-current timeouts, then the plant up to `now`.
+    /// Periodic work at wall time `now`: Bus Watchdogs (module docs), then the plant up to `now`.
     pub fn tick(&mut self, now: f64, rt: &mut RealTimePlant) {
         rt.catch_up(now);
         let mut changed = false;
         for s in &mut self.servos {
-            let silent = now - s.last_command > self.timeout;
-            if self.timeout > 0.0 && s.torque_on() && !s.timed_out && silent && s.goal_current() != 0 {
+            let set = s.table[BUS_WATCHDOG];
+            if s.torque_on()
+                && (1..=127).contains(&set)
+                && now - s.last_instruction > f64::from(set) * WATCHDOG_UNIT
+            {
+                s.table[BUS_WATCHDOG] = WATCHDOG_ERROR;
                 s.table[GOAL_CURRENT..GOAL_CURRENT + 2].copy_from_slice(&[0, 0]);
-                s.timed_out = true;
                 self.counters.timeouts += 1;
                 changed = true;
             }
@@ -628,8 +653,6 @@ impl DxlDevice {
             Ok(goal) => {
                 if goal {
                     let s = &mut self.servos[i];
-                    s.last_command = now;
-                    s.timed_out = false;
                     let tau = f64::from(s.goal_current())
                         * self.cfg.current_unit_ma
                         * 1e-3
@@ -676,6 +699,12 @@ impl DxlDevice {
             return;
         }
         self.counters.packets += 1;
+        // Every instruction addressed to a servo (or to all) feeds its Bus Watchdog.
+        for (i, s) in self.servos.iter_mut().enumerate() {
+            if target.is_none_or(|t| t == i) {
+                s.last_instruction = now;
+            }
+        }
         // The state every answer to this packet reports.
         rt.catch_up(now);
         let len = params.len() + 10;
@@ -960,6 +989,91 @@ mod tests {
             collisions,
             "the host's own packets do not collide"
         );
+    }
+
+    /// Bus Watchdog (98) as the e-manual has it: armed in 20 ms units while torque is on, fed by
+    /// every instruction addressed to the servo (broadcast SYNC_WRITEs included); once tripped
+    /// the goal current is 0, the item reads -1 and goal writes are refused — silently inside a
+    /// SYNC_WRITE — until the host writes 0.
+    #[test]
+    fn bus_watchdog_stops_a_forgotten_servo_until_cleared() {
+        let mut b = Bench::new(VirtualRobotConfig::default());
+        let at = |b: &mut Bench, id: u8, address: u16, data: &[u8], now: f64| {
+            b.send(id, Instruction::Write { address, data }, now)[0].1
+        };
+        for id in 1..=3 {
+            assert_eq!(at(&mut b, id, 11, &[0], 0.0), 0);
+            assert_eq!(at(&mut b, id, 64, &[1], 0.0), 0);
+        }
+        assert_eq!(at(&mut b, 1, 98, &[128], 0.0), 4, "beyond 127 units");
+        assert_eq!(
+            at(&mut b, 1, 98, &[0xFF], 0.0),
+            4,
+            "-1 is the error, not a setting"
+        );
+        let goal = |current: i16| {
+            let [lo, hi] = current.to_le_bytes();
+            [1, lo, hi, 2, lo, hi, 3, lo, hi]
+        };
+        let sync_goal = |b: &mut Bench, current: i16, now: f64| {
+            let recs = goal(current);
+            let data = SyncWriteData::new(2, &recs).unwrap();
+            b.send(BROADCAST_ID, Instruction::SyncWrite { address: 102, data }, now);
+        };
+        for id in 1..=3 {
+            assert_eq!(at(&mut b, id, 98, &[1], 1.0), 0, "20 ms");
+        }
+        sync_goal(&mut b, 300, 1.0);
+        // Fed every 15 ms by the SYNC_WRITEs: never trips.
+        for k in 1..=10 {
+            let now = 1.0 + 0.015 * f64::from(k);
+            b.dev.tick(now, &mut b.rt);
+            sync_goal(&mut b, 300, now);
+        }
+        assert_eq!(b.dev.counters().timeouts, 0);
+        assert!(b.dev.laws()[HIP].c != 0.0);
+        // Silent for 25 ms: every servo stops.
+        let quiet = 1.15 + 0.025;
+        b.dev.tick(quiet, &mut b.rt);
+        assert_eq!(b.dev.counters().timeouts, 3);
+        for i in 0..JOINTS {
+            let t = b.dev.table(i).unwrap();
+            assert_eq!(t[98], 0xFF, "servo {i} reads -1");
+            assert_eq!(i16::from_le_bytes([t[102], t[103]]), 0);
+            assert_eq!(b.dev.laws()[i].c, 0.0);
+        }
+        // Goal writes are refused: a WRITE says so, a SYNC_WRITE is silently not applied.
+        assert_eq!(
+            at(&mut b, 1, 102, &300i16.to_le_bytes(), quiet),
+            4,
+            "Data Range error"
+        );
+        sync_goal(&mut b, 300, quiet);
+        assert_eq!(b.dev.laws()[HIP].c, 0.0, "a tripped servo ignores the SYNC_WRITE");
+        b.dev.tick(quiet + 0.001, &mut b.rt);
+        assert_eq!(b.dev.counters().timeouts, 3, "tripped once");
+        // Clear (0) and arm again, as the driver does: the next goal is taken.
+        let data = SyncWriteData::new(1, &[1, 0, 2, 0, 3, 0]).unwrap();
+        b.send(
+            BROADCAST_ID,
+            Instruction::SyncWrite { address: 98, data },
+            quiet + 0.002,
+        );
+        let data = SyncWriteData::new(1, &[1, 1, 2, 1, 3, 1]).unwrap();
+        b.send(
+            BROADCAST_ID,
+            Instruction::SyncWrite { address: 98, data },
+            quiet + 0.002,
+        );
+        sync_goal(&mut b, 300, quiet + 0.002);
+        assert!(b.dev.laws().iter().all(|l| l.c != 0.0));
+        assert_eq!(b.dev.table(0).unwrap()[98], 1);
+        // With torque off the watchdog does not watch.
+        for id in 1..=3 {
+            assert_eq!(at(&mut b, id, 64, &[0], quiet + 0.003), 0);
+        }
+        b.dev.tick(quiet + 1.0, &mut b.rt);
+        assert_eq!(b.dev.counters().timeouts, 3);
     }
 
     #[test]

@@ -174,7 +174,7 @@ impl fmt::Display for Truth {
             writeln!(
                 f,
                 "dynamixel: {} packets, {} goal-current writes ({} ignored), {} setup, {} status packets, \
-                 {} bad packets (CRC or framing), {} error replies, {} unknown ids, {} timeouts",
+                 {} bad packets (CRC or framing), {} error replies, {} unknown ids, {} Bus Watchdog stops",
                 d.lines,
                 d.commands,
                 d.ignored_commands,

@@ -34,6 +34,10 @@ pub struct Machine {
     pub stance: Leg,
     pub psi_swing: f64,
     pub dpsi_swing: f64,
+    /// The motors' command timeout, s: a motor that has had no command for longer stops
+    /// applying torque until the next one (the MIT firmware's CAN timeout, DYNAMIXEL's Bus
+    /// Watchdog). Infinite: the last command is held for ever.
+    pub command_timeout: f64,
 }
 
 impl Machine {
@@ -50,6 +54,7 @@ impl Machine {
             stance: Leg::A,
             psi_swing: 0.0,
             dpsi_swing: 0.0,
+            command_timeout: f64::INFINITY,
         }
     }
 
@@ -72,12 +77,21 @@ impl Machine {
         r
     }
 
-    /// Holds the torques for `dt`; false once the plant has fallen.
+    /// Holds the torques of a write for `dt` (up to the command timeout, zero after it); false
+    /// once the plant has fallen. A heel strike inside the hold swaps the legs under the held
+    /// motor torques: the old stance ankle's torque then turns the new swing foot.
     pub fn run(&mut self, tau: &[f64; JOINTS], dt: f64) -> bool {
-        let (u, foot) = compass_inputs(tau, self.stance);
-        self.sim.update_controller(|c| c.0 = u);
-        let t_end = self.sim.t() + dt;
+        let t_write = self.sim.t();
+        let t_end = t_write + dt;
+        let mut applied = None;
         while self.sim.t() < t_end - 1e-12 {
+            let held = self.sim.t() - t_write < self.command_timeout - 1e-12;
+            let now = if held { *tau } else { [0.0; JOINTS] };
+            let (u, foot) = compass_inputs(&now, self.stance);
+            if applied != Some((held, self.stance)) {
+                self.sim.update_controller(|c| c.0 = u);
+                applied = Some((held, self.stance));
+            }
             let t0 = self.sim.t();
             match self.sim.advance() {
                 Advance::Grid => {}
@@ -85,6 +99,7 @@ impl Machine {
                     self.stance = self.stance.other();
                     self.psi_swing = 0.0;
                     self.dpsi_swing = 0.0;
+                    continue;
                 }
                 Advance::Event(_) => {}
                 Advance::Ended(_) => return false,

@@ -24,22 +24,25 @@
 //!
 //! [`Actuators::enable`] per servo: PING (model number), Torque Enable 0, Bus Watchdog 0 (clears
 //! an error left by an earlier run), Return Delay Time, Operating Mode 0, Goal Current 0, Torque
-//! Enable 1, then Bus Watchdog [`DynamixelConfig::bus_watchdog`] — each WRITE waiting for its
-//! status packet (Status Return Level 2, the factory default, is assumed). [`Actuators::disable`]:
-//! a SYNC_WRITE of zero current, then Torque Enable 0 and Bus Watchdog 0 to each servo.
+//! Enable 1; then, once every servo is enabled, Bus Watchdog [`DynamixelConfig::bus_watchdog`]
+//! to each — each WRITE waiting for its status packet (Status Return Level 2, the factory
+//! default, is assumed). [`Actuators::disable`]: a SYNC_WRITE of zero current, then Torque
+//! Enable 0 and Bus Watchdog 0 to each servo. [`Actuators::set_zero`] reads each Present
+//! Position and keeps it as the servo's zero in the driver (Homing Offset is EEPROM, writable
+//! only with torque off, and would survive a power cycle).
 //!
 //! # The servos' own timeout
 //!
 //! The Bus Watchdog makes a servo stop (zero current) when no instruction has reached it for the
 //! set time: if the host hangs, crashes or stalls, the motors do not keep its last torques. A
 //! tripped watchdog makes the goal items read-only until it is cleared, and a SYNC_WRITE has no
-//! answer to say so; so when the gap since the driver's last instruction is within
-//! [`WATCHDOG_MARGIN`] of the watchdog time, `command_torque` first clears and re-arms it (two
-//! SYNC_WRITEs of item 98, counted in [`DxlStats::watchdog_rearms`]), and its goal currents
-//! take effect again. A gap short of that leaves the watchdog armed (the margin covers the
-//! port's latency on both sides). [`Actuators::set_zero`] reads
-//! each Present Position and keeps it as the servo's zero in the driver (Homing Offset is
-//! EEPROM, writable only with torque off, and would survive a power cycle).
+//! answer to say so. The driver therefore keeps each servo's watchdog clock as far as the host
+//! can tell (the last instruction addressed to it, or broadcast: every tick's SYNC_WRITE and
+//! SYNC_READ), and when any servo's gap comes within [`WATCHDOG_MARGIN`] of the watchdog time —
+//! after a stall of the loop, or a setup request to another servo that waited long —
+//! `command_torque` first clears and re-arms every servo's watchdog (two SYNC_WRITEs of item
+//! 98, counted in [`DxlStats::watchdog_rearms`]), and its goal currents take effect again. A
+//! shorter gap leaves the watchdogs armed; the margin covers the port's latency on both sides.
 //!
 //! # Joint coordinates
 //!
@@ -628,9 +631,9 @@ pub struct DynamixelActuators<P> {
     return_delay_units: u8,
     /// Bus Watchdog units (20 ms); 0: off.
     watchdog_units: u8,
-    /// When the last instruction packet was queued: the servos' watchdog clock, as far as the
-    /// host can tell.
-    last_instruction: Option<Instant>,
+    /// When the last instruction packet addressed to servo `i` (or broadcast) was queued: its
+    /// Bus Watchdog clock, as far as the host can tell.
+    last_instruction: [Option<Instant>; MAX_SERVOS],
     reply_timeout: Duration,
     tx_timeout: Duration,
     max_bytes_per_read: usize,
@@ -702,7 +705,7 @@ impl<P: Read + Write> DynamixelActuators<P> {
             return_delay_units: (config.return_delay_us / 2).min(254) as u8,
             // Validated: a whole number of units, at most 127.
             watchdog_units: (config.bus_watchdog.as_millis() / WATCHDOG_UNIT.as_millis()) as u8,
-            last_instruction: None,
+            last_instruction: [None; MAX_SERVOS],
             reply_timeout: config.reply_timeout,
             tx_timeout: config.tx_timeout,
             max_bytes_per_read: config.max_bytes_per_read.max(1),
@@ -775,7 +778,12 @@ impl<P: Read + Write> DynamixelActuators<P> {
             .queue(|out| instruction.encode(id, out))
             .map_err(|_| DynamixelError::TransmitTimeout)?;
         self.stats.packets_tx += 1;
-        self.last_instruction = Some(Instant::now());
+        let now = Some(Instant::now());
+        match usize::from(self.by_id[usize::from(id)]).checked_sub(1) {
+            _ if id == BROADCAST_ID => self.last_instruction = [now; MAX_SERVOS],
+            Some(i) => self.last_instruction[i] = now,
+            None => {}
+        }
         Ok(())
     }
 
@@ -960,12 +968,7 @@ impl<P: Read + Write> DynamixelActuators<P> {
             "Operating Mode 0",
         )?;
         self.write_item(i, addr::GOAL_CURRENT, &0i16.to_le_bytes(), "Goal Current 0")?;
-        self.write_item(i, addr::TORQUE_ENABLE, &[1], "Torque Enable 1")?;
-        if self.watchdog_units > 0 {
-            let units = self.watchdog_units;
-            self.write_item(i, addr::BUS_WATCHDOG, &[units], "Bus Watchdog")?;
-        }
-        Ok(())
+        self.write_item(i, addr::TORQUE_ENABLE, &[1], "Torque Enable 1")
     }
 
     /// Whether the gap since the last instruction may have tripped the servos' Bus Watchdog.
@@ -975,7 +978,9 @@ impl<P: Read + Write> DynamixelActuators<P> {
         }
         let set = WATCHDOG_UNIT * u32::from(self.watchdog_units);
         let margin = WATCHDOG_MARGIN.min(set / 4);
-        self.last_instruction.is_none_or(|t| t.elapsed() + margin >= set)
+        self.last_instruction[..self.servos.len()]
+            .iter()
+            .any(|t| t.is_none_or(|t| t.elapsed() + margin >= set))
     }
 
     /// Queues a SYNC_WRITE of one byte at `address` to every servo.
@@ -1118,6 +1123,15 @@ impl<P: Read + Write> Actuators for DynamixelActuators<P> {
         for i in 0..self.servos.len() {
             if let Err(e) = self.enable_one(i) {
                 first.get_or_insert(e);
+            }
+        }
+        // Armed once all are enabled, so that none trips while the next ones are set up.
+        if self.watchdog_units > 0 && first.is_none() {
+            let units = self.watchdog_units;
+            for i in 0..self.servos.len() {
+                if let Err(e) = self.write_item(i, addr::BUS_WATCHDOG, &[units], "Bus Watchdog") {
+                    first.get_or_insert(e);
+                }
             }
         }
         self.outstanding = 0;
@@ -1476,6 +1490,19 @@ mod tests {
         assert_eq!(late.len(), 4);
         assert_eq!(late[..2], rearm(1)[..]);
         assert_eq!(d.stats().watchdog_rearms, 2);
+        // Each servo has its own clock: a request to servo 1 alone, 16 ms after the last tick,
+        // feeds its watchdog only; the next tick re-arms for the other two.
+        let mut c = config(&[1, 2, 3]);
+        c.bus_watchdog = Duration::from_millis(20);
+        c.reply_timeout = Duration::from_millis(1);
+        let mut d = DynamixelActuators::new(Script::default(), c).unwrap();
+        d.command_torque(&tau).unwrap();
+        ticks_packets(&mut d);
+        std::thread::sleep(Duration::from_millis(16));
+        assert!(d.hardware_error_status(0).is_err(), "nothing answers the script");
+        ticks_packets(&mut d);
+        d.command_torque(&tau).unwrap();
+        assert_eq!(ticks_packets(&mut d)[..2], rearm(1)[..]);
         // Times the servos cannot be set to are refused by name.
         for ms in [10, 30, 2560] {
             let mut c = config(&[1]);

@@ -166,9 +166,14 @@ fn sane(r: &Run, disconnected: bool) {
         "{}",
         f.max_abs_t_ff
     );
+    // A tick of 50 ms or more is the loop blocking on something — unless the machine stalled
+    // every thread meanwhile (a VM's vCPUs descheduled by its host: 91 ms was seen beside
+    // `stress-ng`, with the walk unharmed), which the robot's clock shows: it slips after a
+    // stall of its own threads longer than `MAX_BACKLOG` (50 ms). This asserts behaviour, not
+    // the host's scheduling.
     assert!(
-        r.report.compute.max_us < 50_000.0,
-        "a tick took {} us",
+        r.report.compute.max_us < 50_000.0 || r.truth.time_slips > 0,
+        "a tick took {} us while the robot's threads ran on time",
         r.report.compute.max_us
     );
     let p = &r.report.period;

@@ -515,7 +515,7 @@ impl VirtualRobotConfig {
                 return Err(ConfigError::invalid(
                     "motors.timeout_ms",
                     "is the MIT firmware's CAN timeout; a DYNAMIXEL servo's command timeout is its \
-                     Bus Watchdog (98), which the host sets (the controller's dynamixel.bus_watchdog_ms)"
+                     Bus Watchdog (98), which the host sets (ecc-controller's bus.motor_timeout_ms)"
                         .to_string(),
                 ));
             }

@@ -343,7 +343,7 @@ impl Device {
         match request {
             MitRequest::Special(s) => {
                 self.counters.special += 1;
-                self.motors[i].special(s, q[i]);
+                self.motors[i].special(s, q[i], now);
             }
             MitRequest::Command(c) => {
                 let finite = [c.p_des, c.v_des, c.kp, c.kd].iter().all(|x| x.is_finite());

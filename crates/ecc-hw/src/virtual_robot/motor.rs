@@ -7,7 +7,10 @@
 //! - a command is taken only while enabled, and then runs the full MIT law
 //!   `tau = Kp (p_des - p) + Kd (v_des - v) + t_ff` (torque mode is `Kp = Kd = 0`), saturated at
 //!   the torque limit;
-//! - every 8-byte payload, command or special, is answered with a reply (the device builds it).
+//! - every 8-byte payload, command or special, is answered with a reply (the device builds it);
+//! - with `motors.timeout_ms` set (the firmware's `CAN_TIMEOUT`), a motor that has received no
+//!   frame for that long drops its command (`Kp = Kd = t_ff = 0`) and stays in motor mode; the
+//!   next command is taken as usual.
 //!
 //! Motor frame and joint frame: the encoder reads `raw = direction * q + offset` for the joint
 //! coordinate `q` of [`crate::robot`], quantised to whole counts, and reports `raw - zero`; a motor
@@ -33,7 +36,8 @@ pub struct VirtualMotor {
     zero: f64,
     enabled: bool,
     command: MitCommand,
-    /// Wall time of the last command taken, s.
+    /// Wall time of the last frame received (a command taken, or a special frame), s: the
+    /// timeout's clock.
     last_command: f64,
     timed_out: bool,
     limit: f64,
@@ -83,8 +87,11 @@ impl VirtualMotor {
         self.zero
     }
 
-    /// Acts on a special frame; `q` is the joint position now.
-    pub fn special(&mut self, s: SpecialCommand, q: f64) {
+    /// Acts on a special frame received at wall time `now`; `q` is the joint position now. Every
+    /// frame the motor receives restarts its timeout, as the firmware's receive handler does.
+    pub fn special(&mut self, s: SpecialCommand, q: f64, now: f64) {
+        self.last_command = now;
+        self.timed_out = false;
         match s {
             SpecialCommand::EnterMotorMode => {
                 self.enabled = true;
@@ -175,7 +182,7 @@ mod tests {
     fn mit_law_in_joint_coordinates() {
         for d in [1, -1] {
             let mut m = VirtualMotor::new(1, d, 0.3, 5.0, 0);
-            m.special(SpecialCommand::SetZero, 0.1);
+            m.special(SpecialCommand::SetZero, 0.1, 0.0);
             let c = MitCommand {
                 p_des: 0.2,
                 v_des: -0.5,
@@ -185,7 +192,7 @@ mod tests {
             };
             assert!(!m.take(c, 0.0), "disabled motors ignore commands");
             assert_eq!(m.law(), JointLaw::ZERO);
-            m.special(SpecialCommand::EnterMotorMode, 0.1);
+            m.special(SpecialCommand::EnterMotorMode, 0.1, 0.0);
             assert!(m.take(c, 0.0));
             let (q, dq) = (-0.05, 0.7);
             let (p, v) = (m.position(q), m.velocity(dq));
@@ -194,7 +201,7 @@ mod tests {
             assert!((tau - m.motor_torque(tau_m)).abs() < 1e-12, "d = {d}");
             // Saturation.
             assert_eq!(m.law().torque(-10.0 * f64::from(d), 0.0).abs(), 5.0);
-            m.special(SpecialCommand::ExitMotorMode, q);
+            m.special(SpecialCommand::ExitMotorMode, q, 0.0);
             assert_eq!(m.law().torque(q, dq), 0.0);
         }
     }
@@ -208,7 +215,7 @@ mod tests {
             assert!((m.position(q) - q).abs() <= 0.5 * step + 1e-15);
             assert!((m.position(q) / step - (m.position(q) / step).round()).abs() < 1e-9);
         }
-        m.special(SpecialCommand::SetZero, 0.4);
+        m.special(SpecialCommand::SetZero, 0.4, 0.0);
         assert_eq!(m.position(0.4), 0.0);
         assert!((m.position(0.5) - 0.1).abs() <= step);
     }
@@ -216,7 +223,7 @@ mod tests {
     #[test]
     fn timeout_drops_the_command_once() {
         let mut m = VirtualMotor::new(3, 1, 0.0, 1.0, 0);
-        m.special(SpecialCommand::EnterMotorMode, 0.0);
+        m.special(SpecialCommand::EnterMotorMode, 0.0, 0.0);
         m.take(MitCommand::torque(0.5), 1.0);
         assert!(!m.check_timeout(1.05, 0.1));
         assert!(!m.check_timeout(5.0, 0.0), "0 disables the timeout");
@@ -225,5 +232,10 @@ mod tests {
         assert_eq!(m.law().torque(0.0, 0.0), 0.0);
         m.take(MitCommand::torque(0.5), 1.4);
         assert_eq!(m.law().torque(0.0, 0.0), 0.5);
+        // Any frame restarts the clock, as the firmware's receive handler does: the motor
+        // enabled at 2.0 and commanded nothing has not timed out at 2.05.
+        m.special(SpecialCommand::EnterMotorMode, 0.0, 2.0);
+        assert!(!m.check_timeout(2.05, 0.1));
+        assert!(m.check_timeout(2.15, 0.1));
     }
 }

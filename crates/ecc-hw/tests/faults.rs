@@ -25,7 +25,7 @@ use ecc_hw::robot::JOINTS;
 use ecc_hw::runner::{run_with_link, LoopOptions, LoopReport, StopReason};
 use ecc_hw::transport::slcan::SlcanBus;
 use ecc_hw::virtual_robot::{Truth, VirtualRobot};
-use ecc_hw::walker::{Fault, Walker};
+use ecc_hw::walker::{Fault, Walker, WalkerConfig};
 use ecc_sim::log::LogMeta;
 
 static LOCK: Mutex<()> = Mutex::new(());
@@ -417,6 +417,46 @@ fn a_bus_disconnect_stops_the_loop_promptly() {
     }
 }
 
+/// Why a run's watchdog stop is the stand-in's failure, not the controller's, if it is. While
+/// the loop ran on time, just before the stop, either the virtual robot's own threads did not
+/// run for longer than the watchdog (its clock shows it: it slips after 50 ms without running,
+/// `MAX_BACKLOG`), or the host's bytes, written every 1 ms, did not reach it for more than
+/// 20 ms (held up in the pty's kernel path — a hop from a slave's write to the master's reader
+/// that a USB adapter's write does not have — or in its reader thread). Beside `stress-ng` on a
+/// 2-vCPU VM each was seen once in 20 soak runs. Stopping on a silent joint is then exactly
+/// right — a stand-in that stalls is less reliable than hardware — but such a run says nothing
+/// about the controller, so the soak runs once more, and that run must pass.
+fn stand_in_stalled(r: &Run) -> Option<String> {
+    let StopReason::Fault(Fault::Watchdog {
+        longest_period_ms, ..
+    }) = r.report.stop
+    else {
+        return None;
+    };
+    if longest_period_ms >= 2.0 {
+        return None;
+    }
+    // The truth is taken after the safe stop (at most the reply timeout, 100 ms, of waiting).
+    let recent = |at: f64| r.truth.wall_time - at < 0.5;
+    let watchdog_s = WalkerConfig::default().safety.watchdog_ms * 1e-3;
+    if let Some((at, stalled)) = r.truth.last_slip.filter(|&(at, s)| recent(at) && s > watchdog_s) {
+        return Some(format!(
+            "{}; the virtual robot's threads had not run for {:.0} ms at {at:.3} s (its clock \
+             slipped) while the loop was on time: the stand-in stalled",
+            r.report.stop,
+            stalled * 1e3
+        ));
+    }
+    let (at, gap) = r.truth.io.last_long_input_gap.filter(|&(at, _)| recent(at))?;
+    Some(format!(
+        "{}; the loop wrote every 1 ms, but the virtual robot heard nothing for {:.0} ms until \
+         {at:.3} s (the pty's kernel path or the robot's reader held them up, a hop real hardware \
+         does not have): the stand-in stalled",
+        r.report.stop,
+        gap * 1e3
+    ))
+}
+
 /// 1 % of replies dropped, 1 % late, 1 % corrupted, on every motor, for a minute of walking.
 #[test]
 fn soak_one_percent_random_faults_for_a_minute_on_can() {
@@ -437,7 +477,11 @@ fn soak(bus: Bus) {
         let log = dir.join("soak.mcap");
         let faults = "seed = 42\n[drop]\nprobability = 0.01\n[late]\nprobability = 0.01\ndelay_ms = 3.0\n\
                       [corrupt]\nprobability = 0.01";
-        let r = walk(bus, faults, 60.0, Some(&log));
+        let mut r = walk(bus, faults, 60.0, Some(&log));
+        if let Some(why) = stand_in_stalled(&r) {
+            eprintln!("SOAK RUN AGAIN ({bus:?}): {why}");
+            r = walk(bus, faults, 60.0, Some(&log));
+        }
         sane(&r, false);
         assert_eq!(r.report.stop, StopReason::Duration, "{}", r.report.stop);
         assert!(r.report.steps >= 60, "{} steps", r.report.steps);

@@ -23,6 +23,9 @@ pub struct RealTimePlant {
     epoch: f64,
     slips: u32,
     slipped: f64,
+    /// The last slip: the wall time it was noticed and how long the plant had not been
+    /// advanced then (s) — how long the robot's own threads did not run.
+    last_slip: Option<(f64, f64)>,
 }
 
 impl RealTimePlant {
@@ -33,6 +36,7 @@ impl RealTimePlant {
             epoch: 0.0,
             slips: 0,
             slipped: 0.0,
+            last_slip: None,
         }
     }
 
@@ -65,6 +69,7 @@ impl RealTimePlant {
             self.epoch += skip;
             self.slipped += skip;
             self.slips += 1;
+            self.last_slip = Some((now, backlog));
         }
         self.plant.advance_to(now - self.epoch)
     }
@@ -77,6 +82,11 @@ impl RealTimePlant {
     /// How many times the plant's clock slipped, and by how much in all (s).
     pub fn slips(&self) -> (u32, f64) {
         (self.slips, self.slipped)
+    }
+
+    /// The last slip: `(wall time it was noticed, how long the plant had waited)`, s.
+    pub fn last_slip(&self) -> Option<(f64, f64)> {
+        self.last_slip
     }
 }
 
@@ -116,6 +126,9 @@ mod tests {
         assert!(taken <= (MAX_BACKLOG / 1e-3).ceil() as u64 + 1, "{taken}");
         let (n, dt) = rt.slips();
         assert_eq!(n, 1);
+        let (at, stalled) = rt.last_slip().unwrap();
+        assert_eq!(at, 3.0);
+        assert!((stalled - 2.96).abs() < 2e-3, "{stalled}");
         assert!((dt - (2.96 - MAX_BACKLOG)).abs() < 2e-3, "{dt}");
         assert!((rt.plant().t() + rt.epoch() - 3.0).abs() < 2e-3);
     }

@@ -69,7 +69,18 @@ struct AtomicIo {
     dropped_bytes: AtomicU64,
     overflows: AtomicU64,
     errors: AtomicU64,
+    /// When the host's bytes last arrived, µs since spawn (0: never).
+    last_read_us: AtomicU64,
+    /// The last gap in the host's bytes longer than [`LONG_INPUT_GAP_US`]: when it ended and
+    /// how long it was, µs.
+    long_gap_end_us: AtomicU64,
+    long_gap_us: AtomicU64,
 }
+
+/// A gap in the host's bytes worth recording: a host on a 1 ms loop that writes nothing the
+/// robot hears for this long was either stopped itself, or its bytes were held up on the robot's
+/// side of the wire (the pty's kernel path, the device thread not running).
+const LONG_INPUT_GAP_US: u64 = 20_000;
 
 impl AtomicIo {
     fn snapshot(&self) -> IoCounters {
@@ -80,7 +91,20 @@ impl AtomicIo {
             dropped_bytes: get(&self.dropped_bytes),
             overflows: get(&self.overflows),
             errors: get(&self.errors),
+            last_long_input_gap: match get(&self.long_gap_us) {
+                0 => None,
+                gap => Some((get(&self.long_gap_end_us) as f64 * 1e-6, gap as f64 * 1e-6)),
+            },
             ..IoCounters::default()
+        }
+    }
+
+    /// Notes that host bytes arrived at `now_us`.
+    fn input_at(&self, now_us: u64) {
+        let last = self.last_read_us.swap(now_us, Ordering::Relaxed);
+        if last > 0 && now_us - last > LONG_INPUT_GAP_US {
+            self.long_gap_end_us.store(now_us, Ordering::Relaxed);
+            self.long_gap_us.store(now_us - last, Ordering::Relaxed);
         }
     }
 
@@ -356,6 +380,7 @@ fn device_loop(shared: &Shared, master: &File) {
             Ok(0) => thread::sleep(Duration::from_millis(u64::from(POLL_MS))),
             Ok(n) => {
                 AtomicIo::add(&shared.io.read_bytes, n);
+                shared.io.input_at(shared.now_us().max(1));
                 let mut core = shared.lock();
                 let now = shared.now();
                 let Core { rt, device, dxl } = &mut *core;

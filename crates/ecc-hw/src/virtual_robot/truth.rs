@@ -12,7 +12,7 @@ use super::faults::FaultStats;
 use super::plant::PlantStats;
 
 /// Counters of the pty I/O threads.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct IoCounters {
     /// Bytes read from the host.
     pub read_bytes: u64,
@@ -31,6 +31,11 @@ pub struct IoCounters {
     /// Answers dropped, oldest first, because the queue was full (a host sending faster than
     /// the robot answers).
     pub queue_dropped: u64,
+    /// The last time the host's bytes stopped arriving for more than 20 ms: when the gap ended
+    /// (s since spawn) and how long it was (s). A host whose 1 ms loop ran on time meanwhile
+    /// wrote them; they were held up on the robot's side (the pty's kernel path, or the robot's
+    /// device thread not running), where real hardware has no such hop.
+    pub last_long_input_gap: Option<(f64, f64)>,
 }
 
 /// A snapshot of the robot. Angles in rad, rates in rad/s, torques in N·m (joint coordinates of
@@ -84,6 +89,9 @@ pub struct Truth {
     pub io: IoCounters,
     /// How many times the plant's clock slipped behind a stalled process.
     pub time_slips: u32,
+    /// The last slip: the robot's wall time when it was noticed, and how long its threads had
+    /// not run (s). A stand-in that stalls is silent for that long, which hardware never is.
+    pub last_slip: Option<(f64, f64)>,
     /// The faults injected, and the audit of the commands decoded (largest `|t_ff|`).
     pub faults: FaultStats,
 }
@@ -119,6 +127,7 @@ impl Truth {
             dynamixel: false,
             io,
             time_slips: rt.slips().0,
+            last_slip: rt.last_slip(),
             faults: *device.fault_stats(),
         }
     }
@@ -233,6 +242,21 @@ impl fmt::Display for Truth {
             self.io.queue_capacity,
             self.io.queue_dropped,
             self.time_slips
-        )
+        )?;
+        if let Some((at, gap)) = self.io.last_long_input_gap {
+            write!(
+                f,
+                "; the host's bytes last stopped for {:.0} ms, until {at:.3} s",
+                gap * 1e3
+            )?;
+        }
+        if let Some((at, stalled)) = self.last_slip {
+            write!(
+                f,
+                " (the last at {at:.3} s: the robot's threads had not run for {:.0} ms)",
+                stalled * 1e3
+            )?;
+        }
+        Ok(())
     }
 }

@@ -220,6 +220,28 @@ fn walk_with_stall(
     run
 }
 
+/// The times of the first 8 heel strikes of a walk without stalls at mismatch `p`, on the 1 ms
+/// grid (the loop without a fault throughout).
+fn heel_strikes(p: f64) -> Vec<f64> {
+    let cfg = WalkerConfig::default();
+    let x0 = CompassState::new(cfg.theta0, cfg.dtheta0);
+    let mut walker = Walker::new(cfg).unwrap();
+    let mut m = Machine::new(mismatched(p), x0);
+    let (mut strikes, mut tau, mut t) = (Vec::new(), [0.0; 3], 0.0);
+    while strikes.len() < 8 && t < 10.0 {
+        t += 1e-3;
+        let r = m.readings();
+        assert!(m.run(&tau, 1e-3));
+        let out = walker.tick(&r, Fresh(0b111), 1e-3, 1e-3);
+        assert!(out.fault.is_none());
+        if out.sample.heel_strike {
+            strikes.push(t);
+        }
+        tau = out.torques.map(|t| t.get());
+    }
+    strikes
+}
+
 /// Item 7 of issue 13: after a stall of tens of ms mid-step, wherever it falls in the tick, the
 /// swing-ankle hold keeps the swing foot. The 60 s soak once lost it after a 27 ms stall inside a
 /// tick (foot at +49 rad/s, stopped by the encoder-jump check): the loop told the walker the
@@ -233,26 +255,7 @@ fn walk_with_stall(
 fn a_stall_of_thirty_or_sixty_ms_mid_step_does_not_lose_the_swing_foot() {
     for p in [-0.10, 0.0, 0.10] {
         // The heel strikes of the walk without a stall; each stall starts mid-step.
-        let mut strikes = Vec::new();
-        {
-            let cfg = WalkerConfig::default();
-            let x0 = CompassState::new(cfg.theta0, cfg.dtheta0);
-            let mut walker = Walker::new(cfg).unwrap();
-            let mut m = Machine::new(mismatched(p), x0);
-            let mut tau = [0.0; 3];
-            let mut t = 0.0;
-            while strikes.len() < 8 && t < 10.0 {
-                t += 1e-3;
-                let r = m.readings();
-                assert!(m.run(&tau, 1e-3));
-                let out = walker.tick(&r, Fresh(0b111), 1e-3, 1e-3);
-                assert!(out.fault.is_none());
-                if out.sample.heel_strike {
-                    strikes.push(t);
-                }
-                tau = out.torques.map(|t| t.get());
-            }
-        }
+        let strikes = heel_strikes(p);
         for w in [2usize, 4, 6] {
             let at = 0.5 * (strikes[w] + strikes[w + 1]);
             for stall in [Stall::Wake, Stall::Compute] {
@@ -373,25 +376,7 @@ fn the_watchdog_counts_unanswered_periods_and_names_a_late_loop() {
 fn measure_a_stall_across_heel_strike() {
     for timeout in [f64::INFINITY, 20e-3, 10e-3, 5e-3, 3e-3] {
         for p in [-0.10, 0.0, 0.10] {
-            let mut strikes = Vec::new();
-            {
-                let cfg = WalkerConfig::default();
-                let x0 = CompassState::new(cfg.theta0, cfg.dtheta0);
-                let mut walker = Walker::new(cfg).unwrap();
-                let mut m = Machine::new(mismatched(p), x0);
-                let mut tau = [0.0; 3];
-                let mut t = 0.0;
-                while strikes.len() < 8 && t < 10.0 {
-                    t += 1e-3;
-                    let r = m.readings();
-                    assert!(m.run(&tau, 1e-3));
-                    let out = walker.tick(&r, Fresh(0b111), 1e-3, 1e-3);
-                    if out.sample.heel_strike {
-                        strikes.push(t);
-                    }
-                    tau = out.torques.map(|t| t.get());
-                }
-            }
+            let strikes = heel_strikes(p);
             let (mut lost, mut ended, mut n) = (0, 0, 0);
             let (mut worst_psi, mut worst_dpsi) = (0.0f64, 0.0f64);
             for w in [3usize, 5] {

@@ -978,9 +978,10 @@ impl<P: Read + Write> DynamixelActuators<P> {
         }
         let set = WATCHDOG_UNIT * u32::from(self.watchdog_units);
         let margin = WATCHDOG_MARGIN.min(set / 4);
+        let now = Instant::now();
         self.last_instruction[..self.servos.len()]
             .iter()
-            .any(|t| t.is_none_or(|t| t.elapsed() + margin >= set))
+            .any(|t| t.is_none_or(|t| now.saturating_duration_since(t) + margin >= set))
     }
 
     /// Queues a SYNC_WRITE of one byte at `address` to every servo.

@@ -12,7 +12,9 @@
 //! (`theta1 + theta2 - 2 phi >= 0`, the guard of docs/conventions.md) while the legs are crossed by more than
 //! `strike_alpha_min` (which rejects the mid-stance scuff and encoder noise around it) and at
 //! least `min_step_time` after the previous strike (debounce). The roles of the legs then swap
-//! and the VIM is reset to the machine ([`ModelFollowing::on_heel_strike`]).
+//! and the VIM is reset to the machine ([`ModelFollowing::on_heel_strike`]). After a stall of the
+//! loop the VIM first catches up alone ([`ModelFollowing::catch_up`]; a strike the stall hid
+//! finds it waiting on its own heel-strike surface).
 
 use core::fmt;
 
@@ -617,6 +619,21 @@ impl Walker {
             return self.stopped_output(x, pose.swing_foot, None);
         }
 
+        // After a stall (the period well over the loop's own: a late wake-up, or a late write
+        // before it) the VIM first runs alone through all of it but the last period, so that
+        // the law compares the machine with the reference of now, as at every other tick, and
+        // a heel strike the stall hid resets the VIM with the velocities it has now
+        // (ModelFollowing::catch_up). The integrals see one period: the error of a stall is no
+        // error of the tracking.
+        let period = timing.0;
+        let dt_law = if dt > 1.5 * period {
+            self.follow
+                .catch_up(dt - period, period, self.cfg.strike_alpha_min);
+            period
+        } else {
+            dt
+        };
+
         // Heel strike from the encoders (module docs).
         let guard = x.theta[0] + x.theta[1] - 2.0 * phi;
         if guard >= 0.0
@@ -646,7 +663,7 @@ impl Walker {
             };
         }
 
-        let out: FollowOutput = self.follow.update(&x, dt);
+        let out: FollowOutput = self.follow.update(&x, dt_law);
         // The stuck check's yardstick: how far the reference moves each joint. The reference
         // knows the legs, not the swing foot, so it predicts the hip and the stance ankle only;
         // the swing ankle turns by whatever the foot does (it rests when the foot turns with its

@@ -196,6 +196,12 @@ fn walk_with_stall(
         }
         let dt = (wake - wake_prev) as f64 * 1e-9;
         let age = ecc_hw::runner::reply_age(wake, written, dt);
+        // As the runner says it: the period, and this deadline's distance from the previous
+        // tick's on the 1 ms grid (a late wake-up is late for its own deadline).
+        walker.set_loop_timing(
+            1e-3,
+            ((wake - wake_prev) as f64 / MS as f64).round().max(1.0) * 1e-3,
+        );
         let out = walker.tick(&reply, Fresh(0b111), dt, age);
         if let Some(f) = out.fault {
             run.end = Some(format!("{f} at {:.3} s", wake as f64 * 1e-9));

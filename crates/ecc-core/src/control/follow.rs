@@ -33,6 +33,12 @@
 //! `walker_loop.rs`), with this reset none does. The controller then starts a new step on that
 //! state, and a caller with such a filter resets it to the same velocities
 //! ([`ModelFollowing::reference`]).
+//!
+//! A loop that was late (a stall of tens of ms) first runs the VIM alone through the stall
+//! ([`ModelFollowing::catch_up`]). A strike of the machine the stall hid is then met by a VIM
+//! waiting on its own heel-strike surface: the impact map sees the VIM's state there, not that
+//! of a VIM tens of ms past it, and the time since is run after the impact. The angles are the
+//! machine's again, as at every strike.
 
 use nalgebra::{Vector2, Vector4};
 
@@ -68,7 +74,15 @@ pub struct ModelFollowing<C: Controller> {
     t: f64,
     pid: [Pid; 2],
     limits: Limits,
+    /// Set while the VIM waits at its own heel-strike surface, which a catch-up reached
+    /// ([`Self::catch_up`]): the time it owes (s) and the step to run it in.
+    waiting: Option<(f64, f64)>,
 }
+
+/// The longest the VIM waits at its heel-strike surface for the machine's, s. A machine that has
+/// not struck by then is not about to (it stopped or fell back), and the VIM goes on as it does
+/// without a stall.
+const MAX_WAIT: f64 = 0.1;
 
 impl<C: Controller> ModelFollowing<C> {
     /// The VIM `model` starting at `(t0, x0)` driven by `ctrl`, PID gains per coordinate
@@ -104,6 +118,7 @@ impl<C: Controller> ModelFollowing<C> {
             t: t0,
             pid: [Pid::new(gains[0]), Pid::new(gains[1])],
             limits,
+            waiting: None,
         })
     }
 
@@ -154,20 +169,13 @@ impl<C: Controller> ModelFollowing<C> {
             .limits
             .finish(CompassModel::inputs_for_torque(&tau), uc.status);
 
-        // Eq. 29: the VIM, integrated as the simulator integrates its plant.
-        let ctrl = &self.ctrl;
-        let mut f = |t: f64, y: &Vector4<f64>| {
-            let s = CompassState::from_vector(y);
-            let u = ctrl.compute(model, t, &s).u;
-            let dd = model.forward_dynamics(&s, &u);
-            Vector4::new(y[2], y[3], dd[0], dd[1])
-        };
-        let y = rk4_step(&mut f, t, &vim.to_vector(), dt);
-        let next = CompassState::from_vector(&y);
-        if next.is_finite() {
-            self.vim = next;
-            self.t = t + dt;
-            self.ctrl.poll_switches(&self.model, self.t, &self.vim);
+        match &mut self.waiting {
+            // Waiting at the surface for the machine's strike: the time is owed, not run.
+            Some((owed, _)) if *owed + dt <= MAX_WAIT => *owed += dt,
+            _ => {
+                self.waiting = None;
+                self.advance(dt);
+            }
         }
         FollowOutput {
             u: out.u,
@@ -178,6 +186,86 @@ impl<C: Controller> ModelFollowing<C> {
         }
     }
 
+    /// Advances the VIM alone by `dt` (Eq. 29 with the controller, RK4 steps of at most `h`, the
+    /// switching surfaces polled after each), without the law of Eq. 30 and without touching
+    /// the PID integrals. For a loop that was late: after a stall of tens of ms the reference
+    /// [`Self::update`] compares with the machine would otherwise be the VIM of before the
+    /// stall, a tracking error of the whole stall in one sample.
+    ///
+    /// The VIM stops where it reaches its own heel-strike surface (`theta1 + theta2 = 2 phi`
+    /// with the legs crossed by more than `alpha_min`, located within 1 ns) and waits there for
+    /// the machine's strike, owing the rest of `dt` and every later sample's period (at most
+    /// 0.1 s): a stall that hid the machine's strike hides the VIM's too, and the VIM past its
+    /// surface would carry velocities no impact map should see. [`Self::on_heel_strike`] then
+    /// runs the impact at the surface and pays the time owed after it.
+    ///
+    /// A non-finite or non-positive `dt` or `h` changes nothing; so does a step whose result
+    /// is not finite (the VIM stays where it was, as in [`Self::update`]).
+    pub fn catch_up(&mut self, dt: f64, h: f64, alpha_min: f64) {
+        if !(dt.is_finite() && dt > 0.0 && h.is_finite() && h > 0.0) {
+            return;
+        }
+        if let Some((owed, _)) = &mut self.waiting {
+            *owed += dt;
+            return;
+        }
+        // The number of steps is bounded by the caller's stall, but a caller's garbage must not
+        // turn into an endless loop: at most 10 000 steps. (`dt / h` a hair over a whole number
+        // from rounding is that whole number.)
+        let n = libm::ceil(dt / h - 1e-9).clamp(1.0, 10_000.0) as u32;
+        let h = dt / f64::from(n);
+        let phi = self.model.params().phi;
+        let guard = |s: &CompassState| s.theta[0] + s.theta[1] - 2.0 * phi;
+        let crossed = |s: &CompassState| 0.5 * (s.theta[0] - s.theta[1]) > alpha_min;
+        for k in 0..n {
+            let (before, t0) = (self.vim, self.t);
+            if !self.advance(h) {
+                return;
+            }
+            if guard(&before) < 0.0 && guard(&self.vim) >= 0.0 && crossed(&self.vim) {
+                // Bisection on the step from `before`: the guard is monotonic over one step.
+                let (mut lo, mut hi) = (0.0, h);
+                while hi - lo > 1e-9 {
+                    let mid = 0.5 * (lo + hi);
+                    (self.vim, self.t) = (before, t0);
+                    if self.advance(mid) && guard(&self.vim) >= 0.0 {
+                        hi = mid;
+                    } else {
+                        lo = mid;
+                    }
+                }
+                (self.vim, self.t) = (before, t0);
+                if !self.advance(hi) {
+                    return;
+                }
+                let owed = dt - f64::from(k) * h - hi;
+                self.waiting = Some((owed.max(0.0), h));
+                return;
+            }
+        }
+    }
+
+    /// Eq. 29: one RK4 step of `h` of the VIM, integrated as the simulator integrates its
+    /// plant, then the switching surfaces polled. A non-finite result leaves the VIM where it
+    /// was and returns false.
+    fn advance(&mut self, h: f64) -> bool {
+        let (model, ctrl, t) = (&self.model, &self.ctrl, self.t);
+        let mut f = |t: f64, y: &Vector4<f64>| {
+            let s = CompassState::from_vector(y);
+            let u = ctrl.compute(model, t, &s).u;
+            let dd = model.forward_dynamics(&s, &u);
+            Vector4::new(y[2], y[3], dd[0], dd[1])
+        };
+        let next = CompassState::from_vector(&rk4_step(&mut f, t, &self.vim.to_vector(), h));
+        if !next.is_finite() {
+            return false;
+        }
+        self.vim = next;
+        self.t = t + h;
+        self.ctrl.poll_switches(&self.model, self.t, &self.vim);
+        true
+    }
+
     /// The machine's heel strike: `machine_theta` are its measured angles just before the impact
     /// (stance and swing as they were). Resets the VIM to the impact map of those angles with the
     /// VIM's own velocities (§5, module docs), clears the PID integrals and starts the
@@ -186,11 +274,31 @@ impl<C: Controller> ModelFollowing<C> {
         if !(machine_theta[0].is_finite() && machine_theta[1].is_finite()) {
             return;
         }
+        if let Some((owed, h)) = self.waiting.take() {
+            // After a stall (Self::catch_up): the impact of the VIM's own state on its surface,
+            // the time owed run after it, then the angles of the machine now — the machine's
+            // angles were measured after the stall, its velocities cannot be (module docs).
+            self.vim = heel_strike(&self.model, &self.vim).post;
+            self.begin_step();
+            let n = libm::ceil(owed / h - 1e-9).clamp(0.0, 10_000.0) as u32;
+            for _ in 0..n {
+                if !self.advance(owed / f64::from(n)) {
+                    break;
+                }
+            }
+            self.vim.theta = Vector2::new(machine_theta[1], machine_theta[0]);
+            return;
+        }
         let pre = CompassState {
             theta: *machine_theta,
             dtheta: self.vim.dtheta,
         };
         self.vim = heel_strike(&self.model, &pre).post;
+        self.begin_step();
+    }
+
+    /// The PID integrals cleared and the controller's new step begun on the VIM's state.
+    fn begin_step(&mut self) {
         for p in &mut self.pid {
             p.reset();
         }
@@ -222,6 +330,100 @@ mod tests {
 
     /// The reset is the impact map of the machine's angles with the VIM's own velocities (§5),
     /// whatever the machine's velocity estimate says; non-finite angles leave the VIM alone.
+    /// The VIM does not depend on the machine, so catching it up by 30 steps of 1 ms is 30
+    /// samples of the law, bit for bit; the law's integrals are left alone (a machine on the
+    /// reference gets the VIM's own input, no feedback); garbage changes nothing.
+    #[test]
+    fn catch_up_advances_the_vim_alone() {
+        let machine = CompassState::new([0.1, -0.1], [0.5, -0.5]);
+        let mut a = follower();
+        let mut b = follower();
+        for _ in 0..30 {
+            a.update(&machine, 1e-3);
+        }
+        b.catch_up(30e-3, 1e-3, 0.05);
+        assert_eq!(a.reference(), b.reference());
+        assert_eq!(a.t(), b.t());
+
+        // 25 ms in steps of at most 1 ms: 25 of them, the same as 25 samples.
+        let mut c = follower();
+        let mut d = follower();
+        c.catch_up(25e-3, 1.0e-3, 0.05);
+        for _ in 0..25 {
+            d.update(&machine, 1e-3);
+        }
+        assert!((c.t() - d.t()).abs() < 1e-15);
+        assert!((c.reference().to_vector() - d.reference().to_vector()).norm() < 1e-12);
+
+        let on_ref = *b.reference();
+        let out = b.update(&on_ref, 1e-3);
+        let vim_tau = S * out.vim_output.u;
+        assert!(
+            (out.tau - vim_tau).norm() < 1e-12,
+            "{:?} vs {:?}",
+            out.tau,
+            vim_tau
+        );
+
+        let before = (*b.reference(), b.t());
+        for (dt, h) in [(f64::NAN, 1e-3), (-1.0, 1e-3), (0.01, 0.0), (0.01, f64::INFINITY)] {
+            b.catch_up(dt, h, 0.05);
+            assert_eq!((*b.reference(), b.t()), before);
+        }
+    }
+
+    /// A catch-up that reaches the VIM's heel-strike surface stops on it and waits there; the
+    /// machine's strike then runs the impact map at the surface, pays the time owed after it
+    /// (the same as a VIM started on the post-impact state at the surface's time and caught
+    /// up by the time owed) and takes the machine's angles. A VIM that waits too long goes on.
+    #[test]
+    fn a_catch_up_waits_at_the_heel_strike_surface() {
+        let model = CompassModel::new(CompassParams::table1()).unwrap();
+        let phi = model.params().phi;
+        let g = PidGains::new(100.0, 10.0, 0.0, 1.0).unwrap();
+        let x0 = CompassState::new([0.15 + phi, -0.17 + phi], [0.7, 0.85]);
+        let make = |t0: f64, x: CompassState| {
+            ModelFollowing::new(
+                model,
+                EccRatio::new(0.34, 10.0).unwrap(),
+                [g, g],
+                t0,
+                x,
+                Limits::default(),
+            )
+            .unwrap()
+        };
+        let guard = |s: &CompassState| s.theta[0] + s.theta[1] - 2.0 * phi;
+        let mut f = make(0.0, x0);
+        f.catch_up(30e-3, 1e-3, 0.05);
+        let at = *f.reference();
+        let t_strike = f.t();
+        assert!(guard(&at).abs() < 1e-8, "guard {}", guard(&at));
+        assert!(t_strike > 1e-3 && t_strike < 29e-3, "{t_strike}");
+
+        // Waiting: two samples owe their periods and do not move the VIM.
+        f.update(&at, 1e-3);
+        f.update(&at, 1e-3);
+        assert_eq!((*f.reference(), f.t()), (at, t_strike));
+        let owed = 32e-3 - t_strike;
+
+        let machine = Vector2::new(-0.14, 0.16);
+        f.on_heel_strike(&Vector2::new(machine[1], machine[0]));
+        assert!((f.t() - 32e-3).abs() < 1e-12, "{}", f.t());
+        assert_eq!(f.reference().theta, machine);
+        let mut oracle = make(t_strike, heel_strike(&model, &at).post);
+        oracle.catch_up(owed, 1e-3, 0.05);
+        assert!((f.reference().dtheta - oracle.reference().dtheta).norm() < 1e-12);
+
+        // A VIM that waits more than 0.1 s goes on without a strike.
+        let mut f = make(0.0, x0);
+        f.catch_up(30e-3, 1e-3, 0.05);
+        for _ in 0..120 {
+            f.update(&at, 1e-3);
+        }
+        assert!(f.t() > t_strike + 1e-3 && guard(f.reference()) > 0.0);
+    }
+
     #[test]
     fn heel_strike_resets_the_vim_angles_to_the_machine() {
         let mut f = follower();

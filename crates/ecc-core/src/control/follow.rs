@@ -218,23 +218,21 @@ impl<C: Controller> ModelFollowing<C> {
         let guard = |s: &CompassState| s.theta[0] + s.theta[1] - 2.0 * phi;
         let crossed = |s: &CompassState| 0.5 * (s.theta[0] - s.theta[1]) > alpha_min;
         for k in 0..n {
-            let (before, t0) = (self.vim, self.t);
-            if !self.advance(h) {
+            let Some(next) = self.rk4(h) else {
                 return;
-            }
-            if guard(&before) < 0.0 && guard(&self.vim) >= 0.0 && crossed(&self.vim) {
-                // Bisection on the step from `before`: the guard is monotonic over one step.
+            };
+            if guard(&self.vim) < 0.0 && guard(&next) >= 0.0 && crossed(&next) {
+                // Bisection on the step (the guard is monotonic over one step), on trial states
+                // only: the controller's switching surfaces are polled at the located state,
+                // never past it.
                 let (mut lo, mut hi) = (0.0, h);
                 while hi - lo > 1e-9 {
                     let mid = 0.5 * (lo + hi);
-                    (self.vim, self.t) = (before, t0);
-                    if self.advance(mid) && guard(&self.vim) >= 0.0 {
-                        hi = mid;
-                    } else {
-                        lo = mid;
+                    match self.rk4(mid) {
+                        Some(x) if guard(&x) >= 0.0 => hi = mid,
+                        _ => lo = mid,
                     }
                 }
-                (self.vim, self.t) = (before, t0);
                 if !self.advance(hi) {
                     return;
                 }
@@ -242,6 +240,7 @@ impl<C: Controller> ModelFollowing<C> {
                 self.waiting = Some((owed.max(0.0), h));
                 return;
             }
+            self.commit(next, h);
         }
     }
 
@@ -249,21 +248,33 @@ impl<C: Controller> ModelFollowing<C> {
     /// plant, then the switching surfaces polled. A non-finite result leaves the VIM where it
     /// was and returns false.
     fn advance(&mut self, h: f64) -> bool {
-        let (model, ctrl, t) = (&self.model, &self.ctrl, self.t);
+        match self.rk4(h) {
+            Some(next) => {
+                self.commit(next, h);
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// The VIM's state one RK4 step of `h` on (Eq. 29), if finite; nothing changes.
+    fn rk4(&self, h: f64) -> Option<CompassState> {
+        let (model, ctrl) = (&self.model, &self.ctrl);
         let mut f = |t: f64, y: &Vector4<f64>| {
             let s = CompassState::from_vector(y);
             let u = ctrl.compute(model, t, &s).u;
             let dd = model.forward_dynamics(&s, &u);
             Vector4::new(y[2], y[3], dd[0], dd[1])
         };
-        let next = CompassState::from_vector(&rk4_step(&mut f, t, &self.vim.to_vector(), h));
-        if !next.is_finite() {
-            return false;
-        }
+        let next = CompassState::from_vector(&rk4_step(&mut f, self.t, &self.vim.to_vector(), h));
+        next.is_finite().then_some(next)
+    }
+
+    /// `next`, `h` after the VIM's time, becomes its state; the switching surfaces are polled.
+    fn commit(&mut self, next: CompassState, h: f64) {
         self.vim = next;
-        self.t = t + h;
+        self.t += h;
         self.ctrl.poll_switches(&self.model, self.t, &self.vim);
-        true
     }
 
     /// The machine's heel strike: `machine_theta` are its measured angles just before the impact
@@ -328,8 +339,6 @@ mod tests {
         .unwrap()
     }
 
-    /// The reset is the impact map of the machine's angles with the VIM's own velocities (§5),
-    /// whatever the machine's velocity estimate says; non-finite angles leave the VIM alone.
     /// The VIM does not depend on the machine, so catching it up by 30 steps of 1 ms is 30
     /// samples of the law, bit for bit; the law's integrals are left alone (a machine on the
     /// reference gets the VIM's own input, no feedback); garbage changes nothing.
@@ -424,6 +433,8 @@ mod tests {
         assert!(f.t() > t_strike + 1e-3 && guard(f.reference()) > 0.0);
     }
 
+    /// The reset is the impact map of the machine's angles with the VIM's own velocities (§5),
+    /// whatever the machine's velocity estimate says; non-finite angles leave the VIM alone.
     #[test]
     fn heel_strike_resets_the_vim_angles_to_the_machine() {
         let mut f = follower();

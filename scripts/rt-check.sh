@@ -138,7 +138,20 @@ try:
 except Exception:
     print(f"{bus} run {k}: no report (exit {code}): {open(err).read().strip()}")
     sys.exit(0)
-w = r["wake"]
+w = dict(r["wake"])
+# The loop's percentiles from its histogram, read the way cyclictest's are (the 1 us bin's
+# label), so that the two tables use one convention.
+if r.get("wake_histogram_us"):
+    counts = {int(us): int(n) for us, n in r["wake_histogram_us"]}
+    n = sum(counts.values())
+    def qc(p):
+        need, acc = p * n, 0
+        for us in sorted(counts):
+            acc += counts[us]
+            if acc >= need:
+                return float(us)
+        return w["max_us"]
+    w.update(p50_us=qc(0.5), p99_us=qc(0.99), p999_us=qc(0.999), count=n)
 print(f"\n{bus} run {k}: {r['stop']} after {r['elapsed']:.1f} s, {r['steps']} steps; "
       f"SCHED_FIFO {r['sched_fifo']}, mlocked {r['mlocked']}")
 for warn in r.get("rt_warnings", []):
@@ -158,6 +171,55 @@ EOF
     done
 done
 total=$(( runs * $(echo "$buses" | wc -w) ))
+
+# Pooled over the runs: one histogram per tool and bus, as if the runs were one long one. A
+# per-run p99.9 rests on a few dozen samples, and cyclictest's own tail moves between runs by
+# more than any target allows; the pooled one measures the loop, not the luck of a minute.
+if [ "$runs" -gt 1 ]; then
+    python3 - "$work" "$sequential" $buses <<'EOF'
+import glob, json, os, sys
+work, sequential, buses = sys.argv[1], sys.argv[2] == "1", sys.argv[3:]
+
+def read_cyclic(path, into):
+    for line in open(path):
+        if line[:1].isdigit():
+            us, n = line.split()[:2]
+            into[int(us)] = into.get(int(us), 0) + int(n)
+
+def q(counts, p):
+    n = sum(counts.values())
+    need, acc = p * n, 0
+    for us in sorted(counts):
+        acc += counts[us]
+        if acc >= need:
+            return float(us)
+    return float("nan")
+
+print("\nrt-check: pooled over the runs (1 us bins; cyclictest's overflows above 100 ms left out)")
+print(f"  {'bus':<12}{'tool':<16}{'p50':>8}{'p99':>8}{'p99.9':>8}{'n':>10}")
+for bus in buses:
+    cyc, ctl = {}, {}
+    for rep in sorted(glob.glob(os.path.join(work, f"{bus}.*.json"))):
+        k = rep.rsplit(".", 2)[-2]
+        try:
+            r = json.load(open(rep))
+        except Exception:
+            continue
+        for us, n in r.get("wake_histogram_us", []):
+            ctl[int(us)] = ctl.get(int(us), 0) + int(n)
+        hist = os.path.join(work, "cyclic.hist" if sequential else f"cyclic.{bus}.{k}.hist")
+        if os.path.exists(hist) and (not sequential or not cyc):
+            read_cyclic(hist, cyc)
+    if not ctl or not cyc:
+        print(f"  {bus:<12}(no histograms)")
+        continue
+    for name, c in (("cyclictest", cyc), ("ecc-controller", ctl)):
+        print(f"  {bus:<12}{name:<16}{q(c, .5):>8.0f}{q(c, .99):>8.0f}{q(c, .999):>8.0f}{sum(c.values()):>10}")
+    ratio = lambda a, b: a / b if b > 0 else float("inf")
+    print(f"  {bus:<12}{'ratio':<16}{ratio(q(ctl, .5), q(cyc, .5)):>8.2f}{ratio(q(ctl, .99), q(cyc, .99)):>8.2f}"
+          f"{ratio(q(ctl, .999), q(cyc, .999)):>8.2f}")
+EOF
+fi
 echo
 echo "rt-check: $reached of $total walks reached their duration ($loadtext)"
 [ "$reached" = "$total" ]

@@ -252,6 +252,7 @@ pub fn report_json(r: &LoopReport, dropped: u64) -> serde_json::Value {
         "speed": r.speed(),
         "period": r.period,
         "wake": r.wake,
+        "wake_histogram_us": r.wake_histogram,
         "compute": r.compute,
         "overruns": r.overruns,
         "skipped": r.skipped,

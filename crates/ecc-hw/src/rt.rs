@@ -222,6 +222,17 @@ impl Histogram {
         self.max_ns as f64 / 1000.0
     }
 
+    /// The bins that hold any samples, as (µs, count), in order (the last bin holds everything
+    /// from [`Self::MAX_US`] µs on). Allocates: for the end of a run, not for the loop.
+    pub fn bins(&self) -> Vec<(u32, u32)> {
+        self.bins
+            .iter()
+            .enumerate()
+            .filter(|&(_, &n)| n > 0)
+            .map(|(us, &n)| (us as u32, n))
+            .collect()
+    }
+
     /// The summary.
     pub fn summary(&self) -> LatencySummary {
         if self.count == 0 {

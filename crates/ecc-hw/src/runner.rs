@@ -238,6 +238,10 @@ pub struct LoopReport {
     pub period: LatencySummary,
     /// Wake-up latency: actual wake-up − deadline (cyclictest's measure).
     pub wake: LatencySummary,
+    /// The wake-up latencies' histogram: (µs, ticks) for every 1 µs bin that has any, the last
+    /// bin holding everything from [`Histogram::MAX_US`] µs on — so that several runs can be
+    /// pooled into one distribution (`scripts/rt-check.sh`), as cyclictest's histograms are.
+    pub wake_histogram: Vec<(u32, u32)>,
     /// Per-tick read + update + write time.
     pub compute: LatencySummary,
     /// Ticks that woke a whole period or more late.
@@ -330,6 +334,7 @@ pub fn run_with_link<A: Actuators>(
         distance: 0.0,
         period: LatencySummary::default(),
         wake: LatencySummary::default(),
+        wake_histogram: Vec::new(),
         compute: LatencySummary::default(),
         overruns: 0,
         skipped: 0,
@@ -500,6 +505,7 @@ pub fn run_with_link<A: Actuators>(
     leave_realtime(&report.rt);
     report.period = period_h.summary();
     report.wake = wake_h.summary();
+    report.wake_histogram = wake_h.bins();
     report.compute = compute_h.summary();
     report
 }

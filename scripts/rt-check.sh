@@ -7,7 +7,8 @@
 # machine (a VM's vCPU descheduled by its host) lands in both tables alike; --sequential runs
 # cyclictest once before the walks instead. With --runs K the walk is repeated (each beside its
 # own cyclictest) and the number that reached their duration is printed: a walk that stops early
-# is a failure of the job, whatever its latency.
+# is a failure of the job, whatever its latency. With K > 1 a last table pools each tool's
+# histograms over the runs (a per-run p99.9 rests on a few dozen samples).
 #
 #   scripts/rt-check.sh                       # both buses, 60 s each, stress-ng --cpu <cores>
 #   scripts/rt-check.sh --load 0 --duration 20
@@ -27,7 +28,7 @@ sequential=0
 bin=${ECC_CONTROLLER:-}
 
 usage() {
-    sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'
+    sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'
     echo "options: --bus slcan|dynamixel|both  --duration S  --load N (0: idle)  --priority P  --runs K  --sequential"
     echo "         ECC_CONTROLLER=path uses that binary instead of building target/release/ecc-controller"
 }

@@ -457,6 +457,16 @@ mod tests {
         h.record(80_000_000);
         assert_eq!(h.summary().max_us, 80_000.0);
         assert_eq!(Histogram::new().summary(), LatencySummary::default());
+
+        // The bins that hold samples, in order, with every sample: 1000 bins of one (the
+        // samples at 0.5, 1.5, … 999.5 µs) and the overflow bin.
+        let bins = h.bins();
+        assert_eq!(bins.len(), 1001);
+        assert_eq!(bins[0], (0, 1));
+        assert_eq!(bins[999], (999, 1));
+        assert_eq!(bins[1000], (Histogram::MAX_US as u32, 1));
+        assert_eq!(bins.iter().map(|&(_, n)| u64::from(n)).sum::<u64>(), h.count());
+        assert!(Histogram::new().bins().is_empty());
     }
 
     #[test]

@@ -210,6 +210,11 @@ print(json.dumps({"counts": counts, "report": report}))
     assert_eq!(v["counts"]["/joint_state"].as_u64().unwrap(), stats.samples);
     assert_eq!(v["counts"]["/hw_events"].as_u64().unwrap(), rep.steps as u64 + 1);
     assert_eq!(v["report"]["steps"].as_u64().unwrap(), rep.steps as u64);
+    // The wake-up histogram holds every tick once (rt-check pools it over runs).
+    let hist = v["report"]["wake_histogram_us"].as_array().unwrap();
+    let total: u64 = hist.iter().map(|b| b[1].as_u64().unwrap()).sum();
+    assert_eq!(total, rep.ticks);
+    assert_eq!(rep.wake_histogram.len(), hist.len());
     std::fs::remove_dir_all(&dir).ok();
 }
 

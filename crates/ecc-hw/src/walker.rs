@@ -621,10 +621,10 @@ impl Walker {
 
         // After a stall (the period well over the loop's own: a late wake-up, or a late write
         // before it) the VIM first runs alone through all of it but the last period, so that
-        // the law compares the machine with the reference of now, as at every other tick, and
-        // a heel strike the stall hid resets the VIM with the velocities it has now
-        // (ModelFollowing::catch_up). The integrals see one period: the error of a stall is no
-        // error of the tracking.
+        // the law compares the machine with the reference of now, as at every other tick; a
+        // heel strike the stall hid finds the VIM waiting on its own heel-strike surface
+        // (ModelFollowing::catch_up). The model-following integrals see one period: the error
+        // of a stall is no error of the tracking.
         let period = timing.0;
         let dt_law = if dt > 1.5 * period {
             self.follow

@@ -113,6 +113,16 @@ for b in $buses; do
 import json, sys
 hist, report, bus, k, code, err = sys.argv[1:]
 
+def quantile(counts, n, p, beyond):
+    """The p-quantile of 1 us bins {us: count} out of n samples: the bin's label (cyclictest's
+    reading), or `beyond` when it lies past the bins (overflows)."""
+    need, acc = p * n, 0
+    for us in sorted(counts):
+        acc += counts[us]
+        if acc >= need:
+            return float(us)
+    return beyond
+
 def cyclic(path):
     counts, overflow, top = {}, 0, 0.0
     for line in open(path):
@@ -124,13 +134,7 @@ def cyclic(path):
             us, n = line.split()[:2]
             counts[int(us)] = int(n)
     n = sum(counts.values()) + overflow
-    def q(p):
-        need, acc = p * n, 0
-        for us in sorted(counts):
-            acc += counts[us]
-            if acc >= need:
-                return float(us)
-        return top
+    q = lambda p: quantile(counts, n, p, top)
     return {"n": n, "p50_us": q(0.5), "p99_us": q(0.99), "p999_us": q(0.999), "max_us": top}
 
 c = cyclic(hist)
@@ -145,13 +149,7 @@ w = dict(r["wake"])
 if r.get("wake_histogram_us"):
     counts = {int(us): int(n) for us, n in r["wake_histogram_us"]}
     n = sum(counts.values())
-    def qc(p):
-        need, acc = p * n, 0
-        for us in sorted(counts):
-            acc += counts[us]
-            if acc >= need:
-                return float(us)
-        return w["max_us"]
+    qc = lambda p: quantile(counts, n, p, w["max_us"])
     w.update(p50_us=qc(0.5), p99_us=qc(0.99), p999_us=qc(0.999), count=n)
 print(f"\n{bus} run {k}: {r['stop']} after {r['elapsed']:.1f} s, {r['steps']} steps; "
       f"SCHED_FIFO {r['sched_fifo']}, mlocked {r['mlocked']}")

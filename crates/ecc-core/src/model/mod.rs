@@ -2,4 +2,5 @@
 //! algorithm is a method `model.algorithm(state, inputs)` that neither allocates nor fails.
 
 pub mod compass;
+pub mod foot_roll;
 pub mod kneed;

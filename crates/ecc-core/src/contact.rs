@@ -89,3 +89,74 @@ pub fn contact(model: &CompassModel, x: &CompassState, u: &Vector2<f64>) -> Cont
         zmp: zmp(u[0], reaction.r_n),
     }
 }
+
+/// A sole the stance ankle's torque must respect: the foot stays flat only while the ZMP lies on
+/// the sole (Eq. 14, `-heel <= -u_st / R_n <= toe`, and `R_n > 0`). The bound keeps `margin`
+/// inside each edge and counts only `normal_force_scale` of the modelled `R_n`, so that a machine
+/// lighter than its model (a smaller true `R_n`) still keeps the ZMP inside.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SoleBound {
+    /// Sole behind the ankle, m (`> 0`).
+    pub heel: f64,
+    /// Sole ahead of the ankle, m (`> 0`).
+    pub toe: f64,
+    /// Distance kept from each edge, m (`>= 0`, less than both `heel` and `toe`).
+    pub margin: f64,
+    /// Fraction of the modelled `R_n` the bound counts on, in `(0, 1]`.
+    pub normal_force_scale: f64,
+}
+
+impl SoleBound {
+    /// A checked sole bound.
+    ///
+    /// # Errors
+    /// [`crate::error::ParamError`] naming the field out of range.
+    pub fn new(heel: f64, toe: f64, margin: f64, normal_force_scale: f64) -> Result<Self, crate::error::ParamError> {
+        use crate::error::{check_non_negative, check_positive, check_range};
+        check_positive("heel", heel, "m")?;
+        check_positive("toe", toe, "m")?;
+        check_non_negative("margin", margin, "m")?;
+        // The margin must leave some sole at both edges.
+        check_range("margin", margin, 0.0, heel.min(toe) * (1.0 - 1e-9), "m")?;
+        check_range("normal_force_scale", normal_force_scale, 1e-3, 1.0, "")?;
+        Ok(Self {
+            heel,
+            toe,
+            margin,
+            normal_force_scale,
+        })
+    }
+}
+
+/// The stance ankle torques the sole can carry at state `x`: the interval `[lo, hi]` of `u_st`
+/// for which the ZMP of Eq. 14 stays at least `margin` inside the sole, with the other inputs
+/// fixed. `u_rest` are the compass inputs of every other torque (hip, swing ankle): the machine's
+/// inputs are `u_rest + (u_st, 0)`, as the stance ankle's torque enters `u1` alone (Eq. 3).
+///
+/// `R_n` is affine in the inputs (Eqs. 1 and 14), `R_n(u_st) = r0 + r1 u_st`, so the two
+/// conditions `-(toe - margin) s R_n <= u_st <= (heel - margin) s R_n` (`s` the normal force
+/// scale) solve exactly:
+///
+/// `hi = s e_h r0 / (1 - s e_h r1)`, `lo = -s e_t r0 / (1 + s e_t r1)`, `e_h = heel - margin`,
+/// `e_t = toe - margin`.
+///
+/// Returns `None` when the sole can carry no torque at all (`r0 <= 0`: the ground would not push
+/// even at `u_st = 0`), when a denominator is not positive (an inertia no biped has), or when
+/// anything is not finite.
+pub fn ankle_torque_bounds(
+    model: &CompassModel,
+    x: &CompassState,
+    u_rest: &Vector2<f64>,
+    sole: &SoleBound,
+) -> Option<[f64; 2]> {
+    let r0 = contact(model, x, u_rest).reaction.r_n;
+    // The slope of R_n in u_st, from a second evaluation one unit of torque on: exact for an
+    // affine function up to rounding, and it needs no copy of the dynamics.
+    let r1 = contact(model, x, &(u_rest + Vector2::new(1.0, 0.0))).reaction.r_n - r0;
+    let s = sole.normal_force_scale;
+    let (e_h, e_t) = (sole.heel - sole.margin, sole.toe - sole.margin);
+    let (d_hi, d_lo) = (1.0 - s * e_h * r1, 1.0 + s * e_t * r1);
+    let hi = s * e_h * r0 / d_hi;
+    let lo = -s * e_t * r0 / d_lo;
+    (r0 > 0.0 && d_hi > 0.0 && d_lo > 0.0 && hi.is_finite() && lo.is_finite()).then_some([lo, hi])
+}

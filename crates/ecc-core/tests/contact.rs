@@ -3,7 +3,7 @@
 
 mod support;
 
-use ecc_core::contact::{contact, ground_reaction, zmp, zmp_with_reaction_moment};
+use ecc_core::contact::{ankle_torque_bounds, contact, ground_reaction, zmp, zmp_with_reaction_moment, SoleBound};
 use ecc_core::prelude::*;
 use nalgebra::Vector2;
 use proptest::prelude::*;
@@ -161,4 +161,59 @@ fn negative_ankle_torque_puts_zmp_ahead_of_ankle() {
     let ahead = contact(&m, &x, &Vector2::new(-0.05, 0.5));
     let behind = contact(&m, &x, &Vector2::new(0.15, 0.5));
     assert!(ahead.zmp.unwrap() > 0.0 && behind.zmp.unwrap() < 0.0);
+}
+
+fn sole_bound() -> impl Strategy<Value = SoleBound> {
+    (0.01..0.1f64, 0.01..0.1f64, 0.0..0.9f64, 0.5..1.0f64)
+        .prop_map(|(heel, toe, f, s)| SoleBound::new(heel, toe, f * heel.min(toe), s).unwrap())
+}
+
+proptest! {
+    #![proptest_config(cfg(512))]
+
+    /// At either end of the bound the ZMP of the machine, computed with the full dynamics (not
+    /// the bound's affine model), lies exactly on its edge less the margin, with the counted
+    /// fraction of `R_n`; inside the bound it lies between them.
+    #[test]
+    fn ankle_torque_bounds_put_the_zmp_on_the_margin(
+        p in any_params(), x in state(), u in inputs(), sole in sole_bound(), f in 0.0..1.0f64,
+    ) {
+        let m = model(p);
+        let Some([lo, hi]) = ankle_torque_bounds(&m, &x, &u, &sole) else {
+            // Only when the ground cannot push at all without the ankle.
+            prop_assert!(contact(&m, &x, &u).reaction.r_n <= 0.0);
+            return Ok(());
+        };
+        prop_assert!(lo <= 0.0 && 0.0 <= hi, "[{lo}, {hi}]");
+        let s = sole.normal_force_scale;
+        // The ZMP as the sole sees it when only `s R_n` of the reaction is there.
+        let zmp_scaled = |u_st: f64| {
+            let r_n = contact(&m, &x, &(u + Vector2::new(u_st, 0.0))).reaction.r_n;
+            -u_st / (s * r_n)
+        };
+        let scale = p.l * (1.0 + u.amax());
+        assert_close(zmp_scaled(hi), -(sole.heel - sole.margin), 1e-10 * scale, "ZMP at the upper bound");
+        assert_close(zmp_scaled(lo), sole.toe - sole.margin, 1e-10 * scale, "ZMP at the lower bound");
+        let z = zmp_scaled(lo + f * (hi - lo));
+        prop_assert!(-(sole.heel - sole.margin) - 1e-10 * scale <= z && z <= sole.toe - sole.margin + 1e-10 * scale);
+    }
+}
+
+#[test]
+fn ankle_torque_bounds_refuse_what_no_sole_carries() {
+    let m = model(CompassParams::table1());
+    let x = CompassState::new([-0.14, 0.14], [0.68, 0.62]);
+    let sole = SoleBound::new(0.03, 0.06, 0.005, 0.88).unwrap();
+    // A foot the ground does not push (the hip torque throws the swing leg up hard enough to
+    // lift the walker): nothing to carry a torque.
+    let lift = [1e4, -1e4].map(|u2| Vector2::new(0.0, u2));
+    let lift = lift.iter().find(|u| contact(&m, &x, u).reaction.r_n <= 0.0).expect("a hip torque that lifts");
+    assert_eq!(ankle_torque_bounds(&m, &x, lift, &sole), None);
+    assert!(ankle_torque_bounds(&m, &x, &Vector2::new(f64::NAN, 0.0), &sole).is_none());
+    // Table 1 standing on a 30/60 mm sole: the numbers the docs quote (about -1.7 ... +0.8 N·m).
+    let [lo, hi] = ankle_torque_bounds(&m, &x, &Vector2::zeros(), &sole).unwrap();
+    assert!((-1.8..-1.5).contains(&lo) && (0.7..0.9).contains(&hi), "[{lo}, {hi}]");
+    for (h, t, mg, s) in [(0.0, 0.06, 0.0, 1.0), (0.03, 0.06, 0.03, 1.0), (0.03, 0.06, 0.0, 0.0), (0.03, f64::NAN, 0.0, 1.0)] {
+        assert!(SoleBound::new(h, t, mg, s).is_err(), "{h} {t} {mg} {s}");
+    }
 }

@@ -18,7 +18,8 @@
 
 use core::fmt;
 
-use ecc_core::control::{AnkleRule, Limits};
+use ecc_core::contact::{ankle_torque_bounds, SoleBound};
+use ecc_core::control::{AnkleRule, Limits, Status};
 use ecc_core::control::{Controller, EccZmp, FollowOutput, ModelFollowing, Pid, PidGains, VelocityFilter};
 use ecc_core::error::ParamError;
 use ecc_core::model::compass::CompassModel;
@@ -27,7 +28,7 @@ use ecc_core::params::CompassParams;
 use ecc_core::state::CompassState;
 
 use crate::motor::{Fresh, JointReading, Torque};
-use crate::robot::{joint_torques, pose_from_joints, Leg, HIP, JOINTS, JOINT_NAMES};
+use crate::robot::{compass_inputs, joint_torques, pose_from_joints, Leg, HIP, JOINTS, JOINT_NAMES};
 
 /// Safety limits, checked every tick.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -159,6 +160,44 @@ pub struct WalkerConfig {
     pub min_step_time: f64,
     /// Safety limits.
     pub safety: SafetyLimits,
+    /// The sole the stance ankle's torque must respect (always on: the foot stays flat only while
+    /// the ZMP is on it).
+    pub sole: SoleConfig,
+}
+
+/// The stance foot's sole as the walker bounds the ankle torque by it
+/// ([`ecc_core::contact::ankle_torque_bounds`]): the commanded stance-ankle torque is clamped so
+/// that the ZMP of the nominal model at the measured state stays `margin` inside the sole, with
+/// only `normal_force_scale` of the modelled normal force counted (the machine may be lighter
+/// than the model). docs/scenarios.md (fig8) argues the defaults.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SoleConfig {
+    /// Sole behind the ankle, m.
+    pub heel: f64,
+    /// Sole ahead of the ankle, m.
+    pub toe: f64,
+    /// Distance kept from each edge, m.
+    pub margin: f64,
+    /// Fraction of the nominal normal force counted on, in (0, 1].
+    pub normal_force_scale: f64,
+}
+
+impl Default for SoleConfig {
+    fn default() -> Self {
+        Self {
+            heel: 0.03,
+            toe: 0.06,
+            margin: 0.005,
+            normal_force_scale: 0.88,
+        }
+    }
+}
+
+impl SoleConfig {
+    fn bound(&self) -> Result<SoleBound, ParamError> {
+        SoleBound::new(self.heel, self.toe, self.margin, self.normal_force_scale)
+    }
 }
 
 /// A leg, as written in configuration files (`"A"` or `"B"`).
@@ -210,9 +249,11 @@ impl Default for WalkerConfig {
             theta0: [-0.14, 0.14],
             dtheta0: [0.68, 0.62],
             stance0: LegName::A,
+            // Soft on theta1: the stance ankle drives it, and the sole carries only -1.7 ... +0.8
+            // N·m (docs/scenarios.md, fig8; the sweep in BENCHMARKS.md).
             follow_theta1: PidConfig {
-                kp: 100.0,
-                kd: 10.0,
+                kp: 32.0,
+                kd: 1.0,
                 ki: 0.0,
                 i_max: 1.0,
             },
@@ -232,6 +273,7 @@ impl Default for WalkerConfig {
             strike_alpha_min: 0.05,
             min_step_time: 0.25,
             safety: SafetyLimits::default(),
+            sole: SoleConfig::default(),
         }
     }
 }
@@ -435,6 +477,7 @@ pub struct TickOutput {
 pub struct Walker {
     cfg: WalkerConfig,
     follow: ModelFollowing<EccZmp>,
+    sole: SoleBound,
     stance: Leg,
     filters: [VelocityFilter; JOINTS],
     /// When each joint's last fresh reading was taken (walker clock), for the filter's period.
@@ -512,11 +555,13 @@ impl Walker {
             });
         }
         ecc_core::error::check_positive("watchdog_ms", s.watchdog_ms, "ms").map_err(p("safety"))?;
+        let sole = cfg.sole.bound().map_err(p("sole"))?;
         let x0 = CompassState::new(cfg.theta0, cfg.dtheta0);
         let follow = ModelFollowing::new(model, ctrl, gains, 0.0, x0, limits).map_err(p("initial state"))?;
         Ok(Self {
             stance: cfg.stance0.into(),
             follow,
+            sole,
             filters: [filter; JOINTS],
             t_sample: [0.0; JOINTS],
             stale: [0; JOINTS],
@@ -682,7 +727,23 @@ impl Walker {
         let pose = pose_from_joints(&self.predicted(), self.stance, phi);
         let swing_rate = x.dtheta[1] - self.dq[self.stance.other().ankle()];
         let tau_sw = self.ankle.update(pose.swing_foot - phi, swing_rate, dt);
-        let raw = joint_torques(&out.u, tau_sw, self.stance);
+        // The sole: the stance ankle may push only as hard as the ground can hold the foot flat
+        // against (ZMP on the sole, with the margin), given everything else the motors do now.
+        // The law's feedback loses what the clamp takes; docs/scenarios.md (fig8) says why that,
+        // and not the hip, pays for it.
+        let mut u = out.u;
+        let mut status = out.status;
+        let rest = compass_inputs(
+            &joint_torques(&Vector2::new(0.0, u[1]), tau_sw, self.stance),
+            self.stance,
+        )
+        .0;
+        let [lo, hi] = ankle_torque_bounds(self.follow.model(), &x, &rest, &self.sole).unwrap_or([0.0, 0.0]);
+        if !(lo..=hi).contains(&u[0]) {
+            u[0] = u[0].clamp(lo, hi);
+            status = status.union(Status::SOLE_LIMITED);
+        }
+        let raw = joint_torques(&u, tau_sw, self.stance);
         let mut torques = [Torque::ZERO; JOINTS];
         let mut tau = [0.0; JOINTS];
         let mut clamped = false;
@@ -701,10 +762,10 @@ impl Walker {
                 x,
                 reference: out.reference,
                 swing_foot: pose.swing_foot,
-                u: out.u,
+                u,
                 u_vim: out.vim_output.u,
                 tau,
-                status: out.status.bits(),
+                status: status.bits(),
                 mode: self.follow.controller().mode_index(),
                 stance: self.stance,
                 steps: self.steps,

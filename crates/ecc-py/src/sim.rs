@@ -690,6 +690,7 @@ pub fn outcome_reason(o: &Outcome) -> Option<&'static str> {
             FallReason::StanceFootLiftOff => "stance_foot_lift_off",
             FallReason::Slip => "slip",
             FallReason::NoLiftOffAtImpact => "no_lift_off_at_impact",
+            FallReason::FootTipped => "foot_tipped",
         }),
         Outcome::Error { reason, .. } => Some(match reason {
             SimErrorKind::TooManyEvents => "too_many_events",

@@ -87,6 +87,7 @@ fn names() {
         outcome_reason(&fell(FallReason::NoLiftOffAtImpact)),
         Some("no_lift_off_at_impact")
     );
+    assert_eq!(outcome_reason(&fell(FallReason::FootTipped)), Some("foot_tipped"));
     let err = Outcome::Error {
         t: 1.0,
         reason: SimErrorKind::TooManyEvents,

@@ -186,6 +186,9 @@ pub enum FallReason {
     Slip,
     /// At a heel strike the trailing foot would not leave the ground (or the ground would pull).
     NoLiftOffAtImpact,
+    /// The stance foot tipped over an edge of its sole: the ankle torque put the ZMP outside it
+    /// (a plant with feet, such as ecc-hw's virtual robot; the compass's point foot cannot).
+    FootTipped,
 }
 
 impl core::fmt::Display for FallReason {
@@ -196,6 +199,7 @@ impl core::fmt::Display for FallReason {
             FallReason::StanceFootLiftOff => "R_n reached 0 (the stance foot lifts off)",
             FallReason::Slip => "the ground reaction left the friction cone (the stance foot slips)",
             FallReason::NoLiftOffAtImpact => "the trailing foot does not lift off at heel strike",
+            FallReason::FootTipped => "the stance foot tipped over an edge of its sole (ZMP outside the sole)",
         })
     }
 }

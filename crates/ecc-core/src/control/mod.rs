@@ -64,6 +64,9 @@ impl Status {
     pub const NON_FINITE_STATE: Status = Status(4);
     /// The law produced a non-finite value from a finite state (overflow): output is zero torque.
     pub const NON_FINITE_OUTPUT: Status = Status(8);
+    /// The stance ankle's torque was clamped to what the sole can carry
+    /// ([`crate::contact::ankle_torque_bounds`]): the ZMP would have left the sole's margin.
+    pub const SOLE_LIMITED: Status = Status(16);
 
     /// Whether no flag is set.
     pub const fn is_ok(self) -> bool {

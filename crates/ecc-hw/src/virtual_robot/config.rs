@@ -21,6 +21,8 @@
 //! heel = 0.03            # ankle to heel, m
 //! toe = 0.06             # ankle to toe, m
 //! landing_tolerance = 0.05   # rad off flat at touch-down that counts as a bad landing
+//! contact = "tip"        # ZMP outside the sole: "tip" ends the walk as a fall (foot tipped);
+//!                       # "count" keeps the foot flat and only counts (kinder than any foot)
 //!
 //! [initial]
 //! theta = [-0.14, 0.14]  # [stance, swing], rad
@@ -77,7 +79,7 @@ use crate::protocol::dynamixel::{BAUD_RATES, MAX_ID};
 pub use super::error::ConfigError;
 use super::faults::FaultsConfig;
 pub use super::plant::fold_feet;
-use super::plant::{FootParams, PlantConfig};
+use super::plant::{FootContact, FootParams, PlantConfig};
 
 /// Everything that can be set on the virtual robot. See the [module docs](self) for the TOML
 /// form and the defaults.
@@ -167,6 +169,10 @@ pub struct FeetConfig {
     pub toe: f64,
     /// A touch-down further than this from flat (rad) counts as a bad landing.
     pub landing_tolerance: f64,
+    /// What the stance foot does when the ZMP would leave the sole: `"tip"` (the walk ends as a
+    /// `foot tipped` fall) or `"count"` (it stays flat and the substeps are counted, kinder
+    /// than any real foot).
+    pub contact: FootContact,
 }
 
 impl Default for FeetConfig {
@@ -177,6 +183,7 @@ impl Default for FeetConfig {
             heel: 0.03,
             toe: 0.06,
             landing_tolerance: 0.05,
+            contact: FootContact::Tip,
         }
     }
 }
@@ -640,6 +647,7 @@ impl VirtualRobotConfig {
                 heel: self.feet.heel,
                 toe: self.feet.toe,
                 landing_tolerance: self.feet.landing_tolerance,
+                contact: self.feet.contact,
             },
             h: self.h,
             falls: FallConfig {

@@ -53,12 +53,12 @@
 //! start with the configured initial velocity, as if launched by hand. After a fall the plant
 //! freezes in its state at the fall.
 
-use ecc_core::control::{ControlOutput, Controller, Status};
+use ecc_core::control::{ControlOutput, Controller, Status, Surfaces, MAX_SURFACES};
 use ecc_core::error::ParamError;
 use ecc_core::model::compass::CompassModel;
 use ecc_core::params::CompassParams;
 use ecc_core::state::CompassState;
-use ecc_sim::{Advance, EventKind, FallConfig, Hybrid, Outcome, SimConfig};
+use ecc_sim::{Advance, EventKind, FallConfig, FallReason, Hybrid, Outcome, SimConfig};
 
 use crate::robot::{self, Leg, ANKLE_A, ANKLE_B, HIP, JOINTS};
 
@@ -130,7 +130,17 @@ pub struct HeldTorques {
     pub tau: [f64; JOINTS],
     stance: Leg,
     started: bool,
+    /// The sole `[heel, toe]` whose edges the switching surfaces watch; `None` (contact
+    /// [`FootContact::Count`]): no surfaces.
+    sole: Option<[f64; 2]>,
+    /// The edge whose moment changed sign ([`Edge`] as the surface index), once it has.
+    departed: Option<usize>,
 }
+
+/// The sole's edges, as indices of [`HeldTorques`]'s switching surfaces.
+pub const TOE: usize = 0;
+/// See [`TOE`].
+pub const HEEL: usize = 1;
 
 impl HeldTorques {
     /// Zero torque with `stance` standing.
@@ -139,7 +149,26 @@ impl HeldTorques {
             tau: [0.0; JOINTS],
             stance,
             started: false,
+            sole: None,
+            departed: None,
         }
+    }
+
+    /// The edge moments as surfaces rising through zero when flat contact ends
+    /// ([`Controller::switching_surfaces`]): Eq. 14's `-heel <= -tau_st / R_n <= toe` without the
+    /// division, `tau_st + toe R_n >= 0` at the toe and `tau_st - heel R_n <= 0` at the heel
+    /// (the moment of the ankle torque and the ground's push about that edge: when it changes
+    /// sign, the flat foot's only way to stay in equilibrium is a pull the ground cannot give,
+    /// and the foot starts to turn about the edge). `R_n` is the flat foot's reaction under the
+    /// held torques.
+    pub fn edge_moments(&self, model: &CompassModel, x: &CompassState) -> [f64; 2] {
+        let Some([heel, toe]) = self.sole else {
+            return [f64::NAN; 2];
+        };
+        let (u, _) = robot::compass_inputs(&self.tau, self.stance);
+        let r_n = ecc_core::contact::contact(model, x, &u).reaction.r_n;
+        let tau_st = self.tau[self.stance.ankle()];
+        [-(tau_st + toe * r_n), tau_st - heel * r_n]
     }
 
     /// The leg that stands.
@@ -154,6 +183,21 @@ impl Controller for HeldTorques {
             self.stance = self.stance.other();
         }
         self.started = true;
+    }
+
+    fn switching_surfaces(&self, model: &CompassModel, _t: f64, x: &CompassState) -> Surfaces {
+        if self.sole.is_none() || self.departed.is_some() {
+            return [None; MAX_SURFACES];
+        }
+        let [toe, heel] = self.edge_moments(model, x);
+        let mut s = [None; MAX_SURFACES];
+        s[TOE] = Some(toe);
+        s[HEEL] = Some(heel);
+        s
+    }
+
+    fn on_switch(&mut self, _model: &CompassModel, _t: f64, _x: &CompassState, which: usize) {
+        self.departed = Some(which);
     }
 
     fn compute(&self, _model: &CompassModel, _t: f64, _x: &CompassState) -> ControlOutput {
@@ -177,6 +221,19 @@ impl Controller for HeldTorques {
     }
 }
 
+/// What the stance foot does when the ZMP would leave its sole.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FootContact {
+    /// It stays flat whatever the torque (the ground holds it down): the excursions are only
+    /// counted. Kinder than any real foot; an explicit option for comparisons.
+    Count,
+    /// It tips: the walk ends as a `foot tipped` fall at the instant an edge moment changes sign
+    /// (located inside the substep as a heel strike is). Never kinder than a real foot.
+    #[default]
+    Tip,
+}
+
 /// The feet.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FootParams {
@@ -190,6 +247,8 @@ pub struct FootParams {
     pub toe: f64,
     /// Touch-down angle off flat beyond which a landing is bad, rad.
     pub landing_tolerance: f64,
+    /// What the stance foot does when the ZMP would leave the sole.
+    pub contact: FootContact,
 }
 
 /// Everything the plant is built from.
@@ -230,6 +289,12 @@ pub struct PlantStats {
     pub zmp_outside: bool,
     /// Smallest and largest ZMP seen, m (`[inf, -inf]` before any).
     pub zmp_range: [f64; 2],
+    /// The smallest distance of the ZMP from the sole's nearer edge after the first heel
+    /// strike, m (negative outside; `-inf` once `R_n <= 0`; `inf` before the first strike). The
+    /// launch by hand is not the controller's: the first step is left out.
+    pub zmp_margin: f64,
+    /// Times the stance foot left flat contact (an edge moment changed sign).
+    pub departures: u32,
 }
 
 impl Default for PlantStats {
@@ -244,6 +309,8 @@ impl Default for PlantStats {
             zmp_excursions: 0,
             zmp_outside: false,
             zmp_range: [f64::INFINITY, f64::NEG_INFINITY],
+            zmp_margin: f64::INFINITY,
+            departures: 0,
         }
     }
 }
@@ -275,6 +342,8 @@ pub struct Plant {
     zmp: Option<f64>,
     stats: PlantStats,
     hip_x0: f64,
+    /// The walk's end when the plant, not [`Hybrid`], ended it (a tipped foot).
+    end: Option<Outcome>,
 }
 
 impl Plant {
@@ -295,7 +364,11 @@ impl Plant {
             falls: cfg.falls,
             ..SimConfig::default()
         };
-        let sim = Hybrid::new(model, sim_cfg, HeldTorques::new(cfg.stance), 0.0, cfg.x0)?;
+        let mut held = HeldTorques::new(cfg.stance);
+        if cfg.feet.contact != FootContact::Count {
+            held.sole = Some([cfg.feet.heel, cfg.feet.toe]);
+        }
+        let sim = Hybrid::new(model, sim_cfg, held, 0.0, cfg.x0)?;
         let phi = model.params().phi;
         let hip_x0 = model.kinematics(&cfg.x0.theta).hip[0];
         Ok(Self {
@@ -310,6 +383,7 @@ impl Plant {
             zmp: None,
             stats: PlantStats::default(),
             hip_x0,
+            end: None,
         })
     }
 
@@ -346,7 +420,7 @@ impl Plant {
     /// The outcome once the walk has ended (a fall, or an integration error); `None` while it
     /// goes on.
     pub fn outcome(&self) -> Option<Outcome> {
-        self.sim.ended()
+        self.end.or(self.sim.ended())
     }
 
     /// Sets the motors' laws; they are sampled from the next substep on.
@@ -369,7 +443,7 @@ impl Plant {
     pub fn advance_to(&mut self, t: f64) -> u64 {
         let mut taken = 0;
         // The relative tolerance keeps a target exactly on the grid from costing an extra step.
-        while self.released && self.sim.ended().is_none() && self.sim.t() < t - 1e-9 * self.h {
+        while self.released && self.outcome().is_none() && self.sim.t() < t - 1e-9 * self.h {
             self.substep();
             taken += 1;
         }
@@ -378,7 +452,7 @@ impl Plant {
 
     /// One substep `[n h, (n + 1) h]`, with any heel strikes inside it.
     pub fn substep(&mut self) {
-        if !self.released || self.sim.ended().is_some() {
+        if !self.released || self.outcome().is_some() {
             return;
         }
         let t_end = (self.n + 1) as f64 * self.h;
@@ -386,6 +460,9 @@ impl Plant {
         for _ in 0..16 {
             let t0 = self.sim.t();
             let tau_swing = self.hold(t_end - t0);
+            if self.end.is_some() {
+                return; // the held torques tip the foot at once
+            }
             let advance = self.sim.advance();
             self.integrate_swing_foot(self.sim.t() - t0, tau_swing);
             match advance {
@@ -393,6 +470,12 @@ impl Plant {
                 Advance::Event(ev) => {
                     if ev.kind == EventKind::HeelStrike {
                         self.land();
+                    }
+                    if let EventKind::ControllerSwitch(_) = ev.kind {
+                        self.depart();
+                        if self.end.is_some() {
+                            return;
+                        }
                     }
                     if self.sim.t() >= t_end - 1e-9 * self.h {
                         break; // the event sat on the grid point
@@ -438,6 +521,16 @@ impl Plant {
 
         self.applied = tau;
         self.sim.update_controller(|c| c.tau = tau);
+        // A torque that jumps at a sample can put an edge moment past zero at once, which no
+        // crossing inside the substep would show.
+        let x = self.sim.point().state();
+        let moments = self.sim.controller().edge_moments(self.model(), &x);
+        if self.sim.controller().departed.is_none() {
+            if let Some(edge) = moments.iter().position(|&m| m >= 0.0) {
+                self.sim.update_controller(|c| c.departed = Some(edge));
+                self.depart();
+            }
+        }
 
         // The stance foot passes the stance ankle's torque to the ground.
         let r_n = self.sim.point().reaction.r_n;
@@ -449,6 +542,12 @@ impl Plant {
             self.stats.zmp_range[0] = self.stats.zmp_range[0].min(z);
             self.stats.zmp_range[1] = self.stats.zmp_range[1].max(z);
         }
+        if self.stats.landings > 0 {
+            let margin = self
+                .zmp
+                .map_or(f64::NEG_INFINITY, |z| (self.feet.toe - z).min(z + self.feet.heel));
+            self.stats.zmp_margin = self.stats.zmp_margin.min(margin);
+        }
         if !inside {
             self.stats.zmp_violations += 1;
             if !self.stats.zmp_outside {
@@ -457,6 +556,18 @@ impl Plant {
         }
         self.stats.zmp_outside = !inside;
         tau[swing.ankle()]
+    }
+
+    /// The stance foot leaves flat contact ([`HeldTorques`] knows over which edge): with
+    /// [`FootContact::Tip`] the walk ends here as a fall.
+    fn depart(&mut self) {
+        self.stats.departures += 1;
+        if self.feet.contact == FootContact::Tip {
+            self.end = Some(Outcome::Fell {
+                t: self.sim.t(),
+                reason: FallReason::FootTipped,
+            });
+        }
     }
 
     /// The swing foot under a constant torque `tau` (swing ankle, acting `-tau` on the foot).
@@ -603,6 +714,7 @@ mod tests {
                 heel: 0.03,
                 toe: 0.06,
                 landing_tolerance: 0.05,
+                contact: FootContact::Tip,
             },
             h: 1e-3,
             falls: FallConfig::default(),
@@ -682,7 +794,9 @@ mod tests {
 
     #[test]
     fn zmp_is_checked_against_the_sole() {
-        let mut p = Plant::new(&cfg(0.0)).unwrap();
+        let mut c = cfg(0.0);
+        c.feet.contact = FootContact::Count;
+        let mut p = Plant::new(&c).unwrap();
         p.release();
         p.advance_to(0.005);
         assert_eq!(p.stats().zmp_violations, 0);
@@ -696,5 +810,104 @@ mod tests {
         assert_eq!(p.stats().zmp_excursions, 1);
         assert!(p.stats().zmp_outside && p.zmp().unwrap() < -0.03);
         assert!(p.stats().zmp_range[0] < -0.03 && p.stats().zmp_range[1] == 0.0);
+    }
+
+    /// A torque past what the sole carries at a sample tips the foot there and then.
+    #[test]
+    fn a_foot_tips_at_once_under_a_torque_the_sole_cannot_carry() {
+        let mut p = Plant::new(&cfg(0.0)).unwrap();
+        p.release();
+        p.advance_to(0.005);
+        let mut tau = [0.0; 3];
+        tau[ANKLE_A] = 3.0; // the ZMP 8 cm behind the ankle, 5 cm past the heel
+        p.set_torques(tau);
+        p.advance_to(0.008);
+        assert_eq!(
+            p.outcome(),
+            Some(Outcome::Fell {
+                t: 0.005,
+                reason: FallReason::FootTipped
+            })
+        );
+        assert_eq!((p.stats().departures, p.t()), (1, 0.005));
+        // Frozen: nothing runs after the fall.
+        assert_eq!(p.advance_to(1.0), 0);
+    }
+
+    /// A held torque the sole carries at first, until the swing changes `R_n`: the foot tips
+    /// inside a substep, at the instant the heel's moment `tau_st - heel R_n` crosses zero,
+    /// located to the event tolerance — off the substep grid, with the moment zero there.
+    #[test]
+    fn a_foot_tips_at_the_located_instant_the_edge_moment_changes_sign() {
+        let base = Plant::new(&cfg(0.0)).unwrap();
+        let r_n = base.hybrid().point().reaction.r_n;
+        let mut found = 0;
+        for frac in [0.90, 0.95, 0.98, 0.99] {
+            for hip in [-3.0, -2.0] {
+                let mut p = Plant::new(&cfg(0.0)).unwrap();
+                let mut tau = [0.0; 3];
+                tau[ANKLE_A] = frac * 0.03 * r_n; // inside the heel at the start
+                tau[HIP] = hip; // swings the legs, so R_n changes
+                p.set_torques(tau);
+                p.release();
+                p.advance_to(0.5);
+                // A strong hip torque may throw the walker backward first, or change R_n so much
+                // that the foot tips at once (the case above).
+                let Some(Outcome::Fell {
+                    t,
+                    reason: FallReason::FootTipped,
+                }) = p.outcome()
+                else {
+                    continue;
+                };
+                if t == 0.0 {
+                    continue;
+                }
+                let off_grid = (t / p.h() - (t / p.h()).round()).abs() * p.h();
+                assert!(
+                    off_grid > 1e-9,
+                    "t = {t}: the crossing should lie inside a substep"
+                );
+                let x = p.hybrid().point().state();
+                let m = p.hybrid().controller().edge_moments(p.model(), &x)[HEEL];
+                // The event's upper bracket end: at most the moment's rate times the tolerance past 0.
+                assert!((0.0..1e-9).contains(&m), "heel moment {m} at the fall");
+                found += 1;
+            }
+        }
+        assert!(found >= 2, "too few of the torques tipped the foot ({found})");
+    }
+
+    /// With `tip`, the plant watches the edges but its flat path is that of `count`, bit for
+    /// bit, as long as the ZMP stays on the sole: the surfaces are compared, never fed back.
+    #[test]
+    fn watching_the_edges_changes_nothing_while_the_foot_is_flat() {
+        let mut plants = [FootContact::Count, FootContact::Tip].map(|contact| {
+            let mut c = cfg(0.0);
+            c.feet.contact = contact;
+            let mut p = Plant::new(&c).unwrap();
+            p.release();
+            p
+        });
+        for k in 0..3000 {
+            // Small torques that keep the ZMP inside: a gentle hip swing, a stance ankle push.
+            let tau = [0.3 * (k as f64 * 0.01).sin(), 0.2, -0.1];
+            for p in &mut plants {
+                p.set_torques(tau);
+                p.advance_to((k + 1) as f64 * 1e-3);
+            }
+            let [a, b] = &plants;
+            assert_eq!(a.hybrid().point().x, b.hybrid().point().x, "at {k} ms");
+            assert_eq!(a.foot_angles(), b.foot_angles());
+            if a.outcome().is_some() {
+                break;
+            }
+        }
+        assert_eq!(plants[0].stats().zmp_violations, 0);
+        assert_eq!(plants[1].stats().departures, 0);
+        assert!(
+            plants[0].steps() >= 1,
+            "the test should walk through a heel strike"
+        );
     }
 }

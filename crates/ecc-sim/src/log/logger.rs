@@ -752,6 +752,7 @@ fn fall_reason_code(r: FallReason) -> &'static str {
         FallReason::StanceFootLiftOff => "stance_foot_lift_off",
         FallReason::Slip => "slip",
         FallReason::NoLiftOffAtImpact => "no_lift_off_at_impact",
+        FallReason::FootTipped => "foot_tipped",
     }
 }
 

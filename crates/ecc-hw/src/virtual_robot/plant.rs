@@ -295,6 +295,12 @@ pub struct PlantStats {
     pub zmp_margin: f64,
     /// Times the stance foot left flat contact (an edge moment changed sign).
     pub departures: u32,
+    /// Time spent with the stance foot turned about an edge, s.
+    pub roll_time: f64,
+    /// The largest `|psi - phi|` of the stance foot while it rolled, rad.
+    pub max_roll_angle: f64,
+    /// Foot slaps (a rolled foot landing flat again).
+    pub slaps: u32,
 }
 
 impl Default for PlantStats {
@@ -311,6 +317,9 @@ impl Default for PlantStats {
             zmp_range: [f64::INFINITY, f64::NEG_INFINITY],
             zmp_margin: f64::INFINITY,
             departures: 0,
+            roll_time: 0.0,
+            max_roll_angle: 0.0,
+            slaps: 0,
         }
     }
 }

@@ -111,7 +111,12 @@ impl SoleBound {
     ///
     /// # Errors
     /// [`crate::error::ParamError`] naming the field out of range.
-    pub fn new(heel: f64, toe: f64, margin: f64, normal_force_scale: f64) -> Result<Self, crate::error::ParamError> {
+    pub fn new(
+        heel: f64,
+        toe: f64,
+        margin: f64,
+        normal_force_scale: f64,
+    ) -> Result<Self, crate::error::ParamError> {
         use crate::error::{check_non_negative, check_positive, check_range};
         check_positive("heel", heel, "m")?;
         check_positive("toe", toe, "m")?;

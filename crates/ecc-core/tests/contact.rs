@@ -3,7 +3,9 @@
 
 mod support;
 
-use ecc_core::contact::{ankle_torque_bounds, contact, ground_reaction, zmp, zmp_with_reaction_moment, SoleBound};
+use ecc_core::contact::{
+    ankle_torque_bounds, contact, ground_reaction, zmp, zmp_with_reaction_moment, SoleBound,
+};
 use ecc_core::prelude::*;
 use nalgebra::Vector2;
 use proptest::prelude::*;
@@ -207,13 +209,24 @@ fn ankle_torque_bounds_refuse_what_no_sole_carries() {
     // A foot the ground does not push (the hip torque throws the swing leg up hard enough to
     // lift the walker): nothing to carry a torque.
     let lift = [1e4, -1e4].map(|u2| Vector2::new(0.0, u2));
-    let lift = lift.iter().find(|u| contact(&m, &x, u).reaction.r_n <= 0.0).expect("a hip torque that lifts");
+    let lift = lift
+        .iter()
+        .find(|u| contact(&m, &x, u).reaction.r_n <= 0.0)
+        .expect("a hip torque that lifts");
     assert_eq!(ankle_torque_bounds(&m, &x, lift, &sole), None);
     assert!(ankle_torque_bounds(&m, &x, &Vector2::new(f64::NAN, 0.0), &sole).is_none());
     // Table 1 standing on a 30/60 mm sole: the numbers the docs quote (about -1.7 ... +0.8 N·m).
     let [lo, hi] = ankle_torque_bounds(&m, &x, &Vector2::zeros(), &sole).unwrap();
-    assert!((-1.8..-1.5).contains(&lo) && (0.7..0.9).contains(&hi), "[{lo}, {hi}]");
-    for (h, t, mg, s) in [(0.0, 0.06, 0.0, 1.0), (0.03, 0.06, 0.03, 1.0), (0.03, 0.06, 0.0, 0.0), (0.03, f64::NAN, 0.0, 1.0)] {
+    assert!(
+        (-1.8..-1.5).contains(&lo) && (0.7..0.9).contains(&hi),
+        "[{lo}, {hi}]"
+    );
+    for (h, t, mg, s) in [
+        (0.0, 0.06, 0.0, 1.0),
+        (0.03, 0.06, 0.03, 1.0),
+        (0.03, 0.06, 0.0, 0.0),
+        (0.03, f64::NAN, 0.0, 1.0),
+    ] {
         assert!(SoleBound::new(h, t, mg, s).is_err(), "{h} {t} {mg} {s}");
     }
 }

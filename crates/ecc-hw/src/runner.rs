@@ -22,6 +22,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use ecc_core::contact::contact;
+use ecc_core::control::Status;
 
 use crate::motor::{Actuators, Error as _, ErrorKind, Fresh, JointReading, Torque};
 use crate::robot::JOINTS;
@@ -209,6 +210,11 @@ pub struct Ranges {
     pub zmp: [f64; 2],
     /// Largest `|tau|` per motor, N·m.
     pub max_torque: [f64; JOINTS],
+    /// The smallest distance of that ZMP from the edges of the walker's sole
+    /// ([`crate::walker::SoleConfig`]) after the first heel strike, m (`inf` before it).
+    pub zmp_margin: f64,
+    /// Ticks whose stance-ankle torque the sole bound clamped.
+    pub sole_limited: u64,
 }
 
 impl Default for Ranges {
@@ -217,6 +223,8 @@ impl Default for Ranges {
             energy: [f64::INFINITY, f64::NEG_INFINITY],
             zmp: [f64::INFINITY, f64::NEG_INFINITY],
             max_torque: [0.0; JOINTS],
+            zmp_margin: f64::INFINITY,
+            sole_limited: 0,
         }
     }
 }
@@ -539,7 +547,14 @@ fn accumulate(r: &mut Ranges, walker: &Walker, s: &WalkerSample) {
         if z.is_finite() {
             r.zmp[0] = r.zmp[0].min(z);
             r.zmp[1] = r.zmp[1].max(z);
+            if s.steps > 0 {
+                let sole = &walker.config().sole;
+                r.zmp_margin = r.zmp_margin.min((sole.toe - z).min(z + sole.heel));
+            }
         }
+    }
+    if s.status & Status::SOLE_LIMITED.bits() != 0 {
+        r.sole_limited += 1;
     }
     for i in 0..JOINTS {
         r.max_torque[i] = r.max_torque[i].max(s.tau[i].abs());

@@ -14,7 +14,8 @@ static REAL_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Runs `cfg` (10 s on the in-process virtual robot), prints the summary and checks what every
 /// walk must show: the duration reached, ≥ 10 steps counted alike by the controller (from the
-/// encoders) and by the robot, the motors disabled at the end, a forward speed.
+/// encoders) and by the robot, the motors disabled at the end, a forward speed, and the stance
+/// foot flat with the ZMP 5 mm inside the sole.
 fn walk_and_check(cfg: &AppConfig) -> ecc_hw::app::Outcome {
     let out = execute(cfg, Arc::new(AtomicBool::new(false))).unwrap();
     let (r, truth) = (&out.report, out.truth.unwrap());
@@ -37,6 +38,20 @@ fn walk_and_check(cfg: &AppConfig) -> ecc_hw::app::Outcome {
         "the motors must be disabled at the end"
     );
     assert!(r.speed() > 0.1, "{} m/s", r.speed());
+    // Issue 14: the foot stays flat on the honest plant (its default contact tips the foot
+    // the moment the ZMP leaves the sole), with 5 mm of sole to spare at every substep after
+    // the first step — measured by the robot, not by the controller's model.
+    assert_eq!(truth.plant.departures, 0, "{truth}");
+    assert!(
+        truth.plant.zmp_margin >= 0.005,
+        "ZMP margin {} m: {truth}",
+        truth.plant.zmp_margin
+    );
+    assert!(
+        r.ranges.zmp_margin >= 0.005,
+        "the walker's ZMP margin {} m",
+        r.ranges.zmp_margin
+    );
     out
 }
 

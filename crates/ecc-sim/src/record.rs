@@ -199,7 +199,9 @@ impl core::fmt::Display for FallReason {
             FallReason::StanceFootLiftOff => "R_n reached 0 (the stance foot lifts off)",
             FallReason::Slip => "the ground reaction left the friction cone (the stance foot slips)",
             FallReason::NoLiftOffAtImpact => "the trailing foot does not lift off at heel strike",
-            FallReason::FootTipped => "the stance foot tipped over an edge of its sole (ZMP outside the sole)",
+            FallReason::FootTipped => {
+                "the stance foot tipped over an edge of its sole (ZMP outside the sole)"
+            }
         })
     }
 }

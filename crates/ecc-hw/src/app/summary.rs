@@ -32,9 +32,18 @@ pub fn summary(out: &Outcome) -> String {
         line(
             "ZMP",
             format!(
-                "{:+.1} … {:+.1} mm from the stance ankle",
+                "{:+.1} … {:+.1} mm from the stance ankle{}; {} ticks at the sole bound",
                 g.zmp[0] * 1e3,
-                g.zmp[1] * 1e3
+                g.zmp[1] * 1e3,
+                if g.zmp_margin.is_finite() {
+                    format!(
+                        ", at least {:.1} mm inside the sole after the first step",
+                        g.zmp_margin * 1e3
+                    )
+                } else {
+                    String::new()
+                },
+                g.sole_limited
             ),
         );
     }

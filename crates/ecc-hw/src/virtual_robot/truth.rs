@@ -178,6 +178,22 @@ impl fmt::Display for Truth {
              substeps ({} excursions)",
             p.landings, p.bad_landings, p.max_landing_error, p.zmp_violations, p.zmp_excursions
         )?;
+        writeln!(
+            f,
+            "stance foot: ZMP at least {} inside the sole after the first step; left flat {} times, \
+             rolled {:.3} s (at most {:.4} rad), {} slaps",
+            if p.zmp_margin.is_finite() {
+                format!("{:.1} mm", p.zmp_margin * 1e3)
+            } else if p.zmp_margin > 0.0 {
+                "— (no step yet) —".to_string()
+            } else {
+                "— (R_n <= 0 once) —".to_string()
+            },
+            p.departures,
+            p.roll_time,
+            p.max_roll_angle,
+            p.slaps
+        )?;
         let d = &self.device;
         if self.dynamixel {
             writeln!(

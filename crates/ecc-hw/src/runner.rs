@@ -215,6 +215,9 @@ pub struct Ranges {
     pub zmp_margin: f64,
     /// Ticks whose stance-ankle torque the sole bound clamped.
     pub sole_limited: u64,
+    /// `|u1|`, the stance ankle's commanded torque, at the 99th percentile of the ticks after
+    /// the first heel strike, N·m (resolution 0.1 mN·m; NaN before any).
+    pub stance_torque_p99: f64,
 }
 
 impl Default for Ranges {
@@ -225,6 +228,7 @@ impl Default for Ranges {
             max_torque: [0.0; JOINTS],
             zmp_margin: f64::INFINITY,
             sole_limited: 0,
+            stance_torque_p99: f64::NAN,
         }
     }
 }
@@ -365,6 +369,9 @@ pub fn run_with_link<A: Actuators>(
 
     let mut period_h = Histogram::new();
     let mut wake_h = Histogram::new();
+    // |stance-ankle torque| over the walking ticks, in a latency histogram's 1 µs bins read as
+    // 0.1 mN·m (up to 5 N·m, past any torque limit): allocation-free, as the loop must be.
+    let mut stance_h = Histogram::new();
     let mut compute_h = Histogram::new();
     let mut readings = [JointReading::default(); JOINTS];
     let mut bus_streak = 0u32;
@@ -458,6 +465,9 @@ pub fn run_with_link<A: Actuators>(
         }
         tf.walker = out.fault;
         let s = &out.sample;
+        if s.steps > 0 && out.fault.is_none() {
+            stance_h.record((s.u[0].abs() * 1e7).min(6e11) as u64);
+        }
         if s.clamped {
             report.clamped_ticks += 1;
         }
@@ -513,6 +523,9 @@ pub fn run_with_link<A: Actuators>(
     leave_realtime(&report.rt);
     report.period = period_h.summary();
     report.wake = wake_h.summary();
+    if stance_h.count() > 0 {
+        report.ranges.stance_torque_p99 = stance_h.quantile_us(0.99) * 1e-4;
+    }
     report.wake_histogram = wake_h.bins();
     report.compute = compute_h.summary();
     report

@@ -124,6 +124,59 @@ fn matrix() -> Vec<(String, VirtualRobotConfig)> {
     v
 }
 
+/// Issue 14: on the honest plant (the stance foot tips when the ZMP leaves its sole), every plant
+/// of the matrix walks 12 s on the defaults with the plant's own ZMP at least 5 mm inside the
+/// sole after the first step, on both encoder resolutions (MIT 16384, DYNAMIXEL 4096 counts).
+#[test]
+fn every_plant_of_the_matrix_walks_with_the_foot_flat() {
+    for counts in [16384.0, 4096.0] {
+        for (name, vr) in matrix() {
+            let w = walk(&vr, WalkerConfig::default(), 12.0, counts);
+            assert!(
+                w.t >= 12.0 - 1e-6 && w.outcome.is_none() && w.fault.is_none(),
+                "{name}, {counts} counts: {w:?}"
+            );
+            assert!(w.steps >= 14, "{name}, {counts} counts: {w:?}");
+            assert!(
+                w.margin >= 0.005,
+                "{name}, {counts} counts: margin {} mm",
+                w.margin * 1e3
+            );
+        }
+    }
+}
+
+/// The same walk without the sole bound (a sole as long as the leg) and with the gains of
+/// before (K_P1 100, K_D1 10): the ankle commands what the sole cannot carry, and the honest
+/// plant's foot tips within a few steps, where the old `count` plant walked on.
+#[test]
+fn without_the_sole_bound_the_foot_tips() {
+    let mut cfg = WalkerConfig::default();
+    cfg.follow_theta1.kp = 100.0;
+    cfg.follow_theta1.kd = 10.0;
+    cfg.sole.heel = 0.8;
+    cfg.sole.toe = 0.8;
+    let w = walk(&robot(0.1, None), cfg.clone(), 12.0, 4096.0);
+    assert!(
+        matches!(
+            w.outcome,
+            Some(Outcome::Fell {
+                reason: ecc_sim::FallReason::FootTipped,
+                ..
+            })
+        ),
+        "{w:?}"
+    );
+    let mut vr = robot(0.1, None);
+    vr.feet.contact = ecc_hw::virtual_robot::plant::FootContact::Count;
+    let w = walk(&vr, cfg, 12.0, 4096.0);
+    assert!(w.t >= 12.0 - 1e-6 && w.outcome.is_none(), "{w:?}");
+    assert!(
+        w.margin < 0.0,
+        "the count plant should see the ZMP leave the sole: {w:?}"
+    );
+}
+
 /// Prints the matrix for a few walker settings (a measurement, not a check).
 #[test]
 #[ignore = "measurement: run with --ignored --nocapture"]
@@ -153,6 +206,7 @@ fn measure_feet_matrix() {
             let mut p99: f64 = 0.0;
             let mut pr = 1.0f64;
             let mut pr_sum = 0.0;
+            let mut lim = 0u64;
             for (name, vr) in matrix() {
                 let w = walk(&vr, cfg.clone(), secs, counts);
                 let reached = w.t >= secs - 1e-6 && w.outcome.is_none() && w.fault.is_none();
@@ -161,6 +215,7 @@ fn measure_feet_matrix() {
                 p99 = p99.max(w.u_st_p99);
                 pr = pr.min(w.principal);
                 pr_sum += w.principal / 12.0;
+                lim += u64::from(w.sole_limited);
                 println!(
                     "counts {counts} K_P1 {kp} K_D1 {kd} {name:<12} t {:6.2} steps {:3} margin {:+6.1} mm \
                      |u_st| p99 {:.3} principal {:.2} limited {} {:?} {:?}",
@@ -176,7 +231,7 @@ fn measure_feet_matrix() {
             }
             println!(
                 "== counts {counts} K_P1 {kp} K_D1 {kd}: {ok}/12 reached, worst margin {:+.1} mm, max p99 {p99:.3}, \
-                 principal min {pr:.2} mean {pr_sum:.2}",
+                 principal min {pr:.2} mean {pr_sum:.2}, {lim} ticks at the bound",
                 worst * 1e3
             );
         }

@@ -50,8 +50,15 @@ pub fn summary(out: &Outcome) -> String {
     line(
         "max torque",
         format!(
-            "hip {:.3}, ankle A {:.3}, ankle B {:.3} N·m",
-            g.max_torque[0], g.max_torque[1], g.max_torque[2]
+            "hip {:.3}, ankle A {:.3}, ankle B {:.3} N·m{}",
+            g.max_torque[0],
+            g.max_torque[1],
+            g.max_torque[2],
+            if g.stance_torque_p99.is_finite() {
+                format!("; stance ankle |u| p99 {:.3} N·m", g.stance_torque_p99)
+            } else {
+                String::new()
+            }
         ),
     );
     line("period", r.period.to_string());

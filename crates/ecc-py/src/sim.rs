@@ -691,6 +691,7 @@ pub fn outcome_reason(o: &Outcome) -> Option<&'static str> {
             FallReason::Slip => "slip",
             FallReason::NoLiftOffAtImpact => "no_lift_off_at_impact",
             FallReason::FootTipped => "foot_tipped",
+            FallReason::StrikeWhileRolling => "strike_while_rolling",
         }),
         Outcome::Error { reason, .. } => Some(match reason {
             SimErrorKind::TooManyEvents => "too_many_events",

@@ -88,6 +88,10 @@ fn names() {
         Some("no_lift_off_at_impact")
     );
     assert_eq!(outcome_reason(&fell(FallReason::FootTipped)), Some("foot_tipped"));
+    assert_eq!(
+        outcome_reason(&fell(FallReason::StrikeWhileRolling)),
+        Some("strike_while_rolling")
+    );
     let err = Outcome::Error {
         t: 1.0,
         reason: SimErrorKind::TooManyEvents,

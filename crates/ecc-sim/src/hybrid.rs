@@ -361,6 +361,39 @@ impl<C: Controller> Hybrid<C> {
         let p = self.eval_point(t, &x);
         self.set_point(p);
     }
+    /// Continues the run from `(t, x)`, a state reached outside this simulator (a plant that
+    /// integrated a phase of its own, e.g. a stance foot rolling about an edge, and is back on the
+    /// flat compass model): the point is set at `(t, x)` with the work integrals `W`, `W_abs`
+    /// kept as they were, evaluated with the controller as it is now (its trig `libm`'s own, a new
+    /// anchor). The next grid point is the first one after `t`, by the rule of an event: a `t`
+    /// within the event tolerance of a grid point counts as that grid point. Then the
+    /// controller's surfaces already `>= 0` fire ([`Controller::poll_switches`]) and the falls
+    /// are checked at the new point, as after an event. Not a step: `steps`, `stance_foot` and
+    /// the controller's stance are unchanged, and `begin_step` is not called.
+    pub fn restart(&mut self, t: f64, x: &CompassState) {
+        let (w, w_abs) = (self.point.x[4], self.point.x[5]);
+        let x6 = X6::new(x.theta[0], x.theta[1], x.dtheta[0], x.dtheta[1], w, w_abs);
+        let h = self.cfg.h;
+        let k = ((t - self.t0) / h).round();
+        self.n_next = if (self.t0 + k * h - t).abs() <= self.cfg.event_tol {
+            k.max(0.0) as u64 + 1
+        } else {
+            ((t - self.t0) / h).floor().max(0.0) as u64 + 1
+        };
+        self.anchor = TrigAnchor {
+            theta: x.theta,
+            trig: CompassTrig::new(&x.theta),
+        };
+        let p = self.eval_point(t, &x6);
+        self.set_point(p);
+        self.pre_point = self.point;
+        let st = self.point.state();
+        if self.ctrl.poll_switches(&self.model, t, &st) > 0 {
+            let p = self.eval_point(t, &self.point.x);
+            self.set_point(p);
+        }
+        self.ended = self.check_falls_now();
+    }
     /// The current point.
     pub fn point(&self) -> &Point {
         &self.point
@@ -725,6 +758,52 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// `restart` puts the run at the given time and state, keeps the work integrals, and
+    /// continues on the grid: to the next grid point after an off-grid time, and past a time on
+    /// the grid (within the event tolerance) to the one after it; the falls are checked at once.
+    #[test]
+    fn restart_continues_from_a_state_set_from_outside() {
+        let s = Scenario::named("fig7").unwrap();
+        let mut sim = Hybrid::new(s.model, s.sim, s.controller, 0.0, s.x0).unwrap();
+        for _ in 0..10 {
+            assert_eq!(sim.advance(), Advance::Grid);
+        }
+        let h = sim.cfg.h;
+        let w = (sim.point().x[4], sim.point().x[5]);
+        assert!(w.0 != 0.0, "fig7 should do work in 10 steps");
+        let mut x = sim.point().state();
+        x.dtheta[0] *= 1.01;
+        let t = 10.4 * h;
+        sim.restart(t, &x);
+        assert_eq!(sim.point().state(), x);
+        assert_eq!((sim.point().x[4], sim.point().x[5]), w);
+        assert_eq!(sim.t(), t);
+        assert_eq!(sim.ended(), None);
+        // The point is evaluated as a fresh start would: the same derivative.
+        let fresh = Hybrid::new(s.model, s.sim, s.controller, t, x).unwrap();
+        assert_eq!(
+            sim.point().dx.fixed_rows::<4>(0),
+            fresh.point().dx.fixed_rows::<4>(0)
+        );
+        assert_eq!(sim.advance(), Advance::Grid);
+        assert!((sim.t() - 11.0 * h).abs() < 1e-15, "{}", sim.t());
+        // On the grid (to within the event tolerance): the next point is one substep on.
+        sim.restart(11.0 * h + 0.5e-13, &sim.point().state());
+        assert_eq!(sim.advance(), Advance::Grid);
+        assert!((sim.t() - 12.0 * h).abs() < 1e-15, "{}", sim.t());
+        // A state below the minimum hip height is a fall at once.
+        let mut low = sim.point().state();
+        low.theta = Vector2::new(1.2, -1.2);
+        sim.restart(sim.t(), &low);
+        assert!(matches!(
+            sim.ended(),
+            Some(Outcome::Fell {
+                reason: FallReason::HipTooLow,
+                ..
+            })
+        ));
     }
 
     /// A point compares equal to itself although unarmed guards are NaN.

@@ -189,6 +189,9 @@ pub enum FallReason {
     /// The stance foot tipped over an edge of its sole: the ankle torque put the ZMP outside it
     /// (a plant with feet, such as ecc-hw's virtual robot; the compass's point foot cannot).
     FootTipped,
+    /// The swing foot struck the ground while the stance foot rolled about an edge of its sole:
+    /// an impact from a rolling foot (toe-off) is not modelled yet, so the walk ends here.
+    StrikeWhileRolling,
 }
 
 impl core::fmt::Display for FallReason {
@@ -199,7 +202,12 @@ impl core::fmt::Display for FallReason {
             FallReason::StanceFootLiftOff => "R_n reached 0 (the stance foot lifts off)",
             FallReason::Slip => "the ground reaction left the friction cone (the stance foot slips)",
             FallReason::NoLiftOffAtImpact => "the trailing foot does not lift off at heel strike",
-            FallReason::FootTipped => "the stance foot tipped over an edge of its sole (ZMP outside the sole)",
+            FallReason::FootTipped => {
+                "the stance foot tipped over an edge of its sole (ZMP outside the sole)"
+            }
+            FallReason::StrikeWhileRolling => {
+                "the swing foot struck while the stance foot rolled (not modelled)"
+            }
         })
     }
 }

@@ -22,7 +22,10 @@
 //! toe = 0.06             # ankle to toe, m
 //! landing_tolerance = 0.05   # rad off flat at touch-down that counts as a bad landing
 //! contact = "tip"        # ZMP outside the sole: "tip" ends the walk as a fall (foot tipped);
-//!                       # "count" keeps the foot flat and only counts (kinder than any foot)
+//!                       # "rolling" lets the foot roll about the edge until it slaps back flat
+//!                       # (or tips past tip_angle, a fall); "count" keeps the foot flat and only
+//!                       # counts (kinder than any foot)
+//! tip_angle = 0.35       # "rolling": rotation off flat that counts as tipped over, rad, (0, 1.2]
 //!
 //! [initial]
 //! theta = [-0.14, 0.14]  # [stance, swing], rad
@@ -170,9 +173,11 @@ pub struct FeetConfig {
     /// A touch-down further than this from flat (rad) counts as a bad landing.
     pub landing_tolerance: f64,
     /// What the stance foot does when the ZMP would leave the sole: `"tip"` (the walk ends as a
-    /// `foot tipped` fall) or `"count"` (it stays flat and the substeps are counted, kinder
-    /// than any real foot).
+    /// `foot tipped` fall), `"rolling"` (it rolls about the edge, [`FootContact::Rolling`]) or
+    /// `"count"` (it stays flat and the substeps are counted, kinder than any real foot).
     pub contact: FootContact,
+    /// With `"rolling"`, the rotation off flat (rad) at which the foot counts as tipped over.
+    pub tip_angle: f64,
 }
 
 impl Default for FeetConfig {
@@ -184,6 +189,7 @@ impl Default for FeetConfig {
             toe: 0.06,
             landing_tolerance: 0.05,
             contact: FootContact::Tip,
+            tip_angle: 0.35,
         }
     }
 }
@@ -556,6 +562,10 @@ impl VirtualRobotConfig {
             return Err(ConfigError::invalid("feet.toe", "heel + toe must be positive"));
         }
         check("feet.landing_tolerance", f.landing_tolerance, 0.0, 1.0, "rad")?;
+        check("feet.tip_angle", f.tip_angle, 0.0, 1.2, "rad")?;
+        if f.tip_angle <= 0.0 {
+            return Err(ConfigError::invalid("feet.tip_angle", "must be positive"));
+        }
 
         for (i, name) in ["initial.theta", "initial.dtheta"].iter().enumerate() {
             let (v, lim) = if i == 0 {
@@ -648,6 +658,7 @@ impl VirtualRobotConfig {
                 toe: self.feet.toe,
                 landing_tolerance: self.feet.landing_tolerance,
                 contact: self.feet.contact,
+                tip_angle: self.feet.tip_angle,
             },
             h: self.h,
             falls: FallConfig {
@@ -717,11 +728,21 @@ mod tests {
     }
 
     #[test]
+    fn rolling_feet_are_configured() {
+        let c = VirtualRobotConfig::from_toml_str("[feet]\ncontact = \"rolling\"\ntip_angle = 0.5").unwrap();
+        let feet = c.plant_config().feet;
+        assert_eq!((feet.contact, feet.tip_angle), (FootContact::Rolling, 0.5));
+        assert_eq!(VirtualRobotConfig::default().feet.contact, FootContact::Tip);
+    }
+
+    #[test]
     fn errors_name_the_field() {
         let cases = [
             ("h = 0.5", "h"),
             ("mismatch = -0.1", "mismatch"),
             ("[feet]\ninertia = 0.0", "feet.inertia"),
+            ("[feet]\ntip_angle = 0.0", "feet.tip_angle"),
+            ("[feet]\ntip_angle = 1.3", "feet.tip_angle"),
             ("[feet]\nheel = 0.0\ntoe = 0.0", "feet.toe"),
             ("[initial]\ntheta = [2.0, 0.1]", "initial.theta"),
             ("[motors]\nids = [1, 1, 3]", "motors.ids"),

@@ -18,18 +18,30 @@
 //!   CoM on the ankle axis, so gravity exerts no torque on it and its rotation decouples from the
 //!   compass dynamics: the swing foot obeys `I_f psi_ddot = -tau_swing_ankle`, and the reaction
 //!   `+tau_swing_ankle` on the swing leg is part of the compass inputs
-//!   ([`robot::compass_inputs`]). The stance foot is flat and fixed (`psi = phi`); the stance
-//!   ankle's torque goes into the ground.
+//!   ([`robot::compass_inputs`]). The stance foot is flat and fixed (`psi = phi`) unless it
+//!   rolls (below); the stance ankle's torque goes into the ground.
 //! - **Heel strike** — the swing foot lands and becomes the stance foot: it is set flat, and how
 //!   far from flat it touched down (`psi - phi`, rad) is recorded; a touch-down more than
 //!   [`FootParams::landing_tolerance`] off counts as a bad landing. The old stance foot leaves
 //!   the ground at rest relative to it (`psi = phi`, `psi_dot = 0`). The feet are light, so their
 //!   rotational inertia is neglected in the impact map: the leg velocities jump as ecc-core's
 //!   map says, and the landing foot's spin is simply lost.
-//! - **Rolling** — the stance foot is not allowed to roll; instead the ZMP,
-//!   `-tau_stance_ankle / R_n` along the ground from the ankle, is checked at every substep against
-//!   the sole `[-heel, toe]`, and the substeps outside (or with `R_n <= 0`) are counted. Falls
-//!   (hip too low, backward, lift-off, no lift-off at impact, optional slip) are [`Hybrid`]'s.
+//! - **Rolling** — the ZMP, `-tau_stance_ankle / R_n` along the ground from the ankle, is checked
+//!   at every substep against the sole `[-heel, toe]`, and the substeps outside (or with
+//!   `R_n <= 0`) are counted. Flat contact ends when an edge moment `tau_st + toe R_n` or
+//!   `tau_st - heel R_n` changes sign ([`HeldTorques::edge_moments`], located inside the substep
+//!   by [`Hybrid`] or found past zero at a sample). What happens then is [`FootContact`]:
+//!   `Count` keeps the foot flat (only counted), `Tip` ends the walk as `foot tipped`, and
+//!   `Rolling` lets the foot roll about that edge ([`foot_roll`], Lagrange's equations in
+//!   `(psi, theta1, theta2)`): the plant integrates the rolling phase itself (RK4 with the same
+//!   held torques and the same swing-foot hold, guards located to ecc-sim's event tolerance) until
+//!   the foot slaps back flat (a plastic impact, [`foot_roll::slap`]; [`Hybrid`] resumes with
+//!   [`Hybrid::restart`]), rotates past [`FootParams::tip_angle`] (`foot tipped`), lifts off,
+//!   drops the hip too low or stops (`backward`). A heel strike while the stance foot rolls (the
+//!   swing foot landing during toe-off) is not modelled yet and ends the walk as
+//!   `strike while rolling`; the walker's sole bound keeps rolling rare, and a toe-off impact map
+//!   is future work. Falls of the flat foot (hip too low, backward, lift-off, no lift-off at
+//!   impact, optional slip) are [`Hybrid`]'s.
 //! - **No joint friction** is modelled: a swing ankle commanded zero torque lets its foot spin
 //!   freely — and the MIT torque field has no exact zero (code `0x7FF` is −4.4 mN·m over the Mini
 //!   Cheetah's ±18 N·m), so a pure torque-mode controller must hold the swing foot itself.
@@ -55,9 +67,13 @@
 
 use ecc_core::control::{ControlOutput, Controller, Status, Surfaces, MAX_SURFACES};
 use ecc_core::error::ParamError;
-use ecc_core::model::compass::CompassModel;
+use ecc_core::model::compass::{CompassModel, S};
+use ecc_core::model::foot_roll::{self, RollState, RollingFoot};
+use ecc_core::nalgebra::{SVector, Vector2};
 use ecc_core::params::CompassParams;
 use ecc_core::state::CompassState;
+use ecc_sim::event::{isolate, DEFAULT_TIME_TOL};
+use ecc_sim::record::SimErrorKind;
 use ecc_sim::{Advance, EventKind, FallConfig, FallReason, Hybrid, Outcome, SimConfig};
 
 use crate::robot::{self, Leg, ANKLE_A, ANKLE_B, HIP, JOINTS};
@@ -232,6 +248,11 @@ pub enum FootContact {
     /// (located inside the substep as a heel strike is). Never kinder than a real foot.
     #[default]
     Tip,
+    /// It rolls about the edge ([`foot_roll`]): the plant integrates the rolling phase itself
+    /// until the foot slaps back flat (the walk goes on), rotates past
+    /// [`FootParams::tip_angle`] (`foot tipped`), or another fall; a heel strike while it rolls
+    /// ends the walk as `strike while rolling` (the toe-off impact is not modelled yet).
+    Rolling,
 }
 
 /// The feet.
@@ -249,6 +270,9 @@ pub struct FootParams {
     pub landing_tolerance: f64,
     /// What the stance foot does when the ZMP would leave the sole.
     pub contact: FootContact,
+    /// With [`FootContact::Rolling`], the rotation off flat (`|psi - phi|`, rad) at which the
+    /// rolling foot counts as tipped over.
+    pub tip_angle: f64,
 }
 
 /// Everything the plant is built from.
@@ -324,6 +348,64 @@ impl Default for PlantStats {
     }
 }
 
+/// The stance foot's rolling phase as it started or ended (ground truth for tests).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RollRecord {
+    /// Time, s.
+    pub t: f64,
+    /// The pivot edge, [`TOE`] or [`HEEL`].
+    pub edge: usize,
+    /// The rolling state then.
+    pub state: RollState,
+    /// The motors' work over all rolling phases up to `t`, J ([`foot_roll::power`] integrated).
+    pub work: f64,
+}
+
+/// A foot slap: the rolled stance foot landing flat again (plastic, [`foot_roll::slap`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlapRecord {
+    /// The rolling phase's end, just before the slap.
+    pub pre: RollRecord,
+    /// The legs just after (`theta` unchanged).
+    pub post: CompassState,
+    /// The kinetic energy change `dK` of [`foot_roll::slap`], J (`<= 0`).
+    pub energy_change: f64,
+}
+
+/// The integrated state of a rolling phase: `[psi, theta1, theta2, dpsi, dtheta1, dtheta2, W]`,
+/// [`RollState::to_vector`] and the motors' work.
+type X7 = SVector<f64, 7>;
+
+/// Guards of the rolling phase (each fires rising through 0).
+const R_SLAP: usize = 0;
+const R_TIP: usize = 1;
+const R_LIFT: usize = 2;
+const R_SLIP: usize = 3;
+const R_HIP: usize = 4;
+const R_BACK: usize = 5;
+const R_STRIKE: usize = 6;
+const NRG: usize = 7;
+
+/// The stance foot rolling about an edge.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Rolling {
+    foot: RollingFoot,
+    edge: usize,
+    t: f64,
+    x: X7,
+}
+
+fn roll_state(x: &X7) -> RollState {
+    RollState::from_vector(&x.fixed_rows::<6>(0).into_owned())
+}
+
+/// What one rolling integration step did.
+enum RollAdvance {
+    Grid,
+    Event,
+    Ended,
+}
+
 /// The swing foot's rotation (the stance foot is flat by construction).
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct SwingFoot {
@@ -353,6 +435,12 @@ pub struct Plant {
     hip_x0: f64,
     /// The walk's end when the plant, not [`Hybrid`], ended it (a tipped foot).
     end: Option<Outcome>,
+    /// The rolling phase, while the stance foot rolls ([`FootContact::Rolling`]).
+    roll: Option<Rolling>,
+    /// The motors' work over the rolling phases finished so far, J.
+    roll_work: f64,
+    last_roll_entry: Option<RollRecord>,
+    last_slap: Option<SlapRecord>,
 }
 
 impl Plant {
@@ -364,6 +452,9 @@ impl Plant {
     pub fn new(cfg: &PlantConfig) -> Result<Self, ParamError> {
         ecc_core::error::check_range("h", cfg.h, 1e-7, 0.05, "s")?;
         ecc_core::error::check_positive("inertia", cfg.feet.inertia, "kg*m^2")?;
+        if cfg.feet.contact == FootContact::Rolling {
+            ecc_core::error::check_range("tip_angle", cfg.feet.tip_angle, 1e-9, 1.2, "rad")?;
+        }
         let model = CompassModel::new(fold_feet(cfg.machine, cfg.feet.mass))?;
         let sim_cfg = SimConfig {
             h: cfg.h,
@@ -393,6 +484,10 @@ impl Plant {
             stats: PlantStats::default(),
             hip_x0,
             end: None,
+            roll: None,
+            roll_work: 0.0,
+            last_roll_entry: None,
+            last_slap: None,
         })
     }
 
@@ -413,7 +508,10 @@ impl Plant {
 
     /// Plant time, s (0 until released).
     pub fn t(&self) -> f64 {
-        self.sim.t()
+        match &self.roll {
+            Some(r) => r.t,
+            None => self.sim.t(),
+        }
     }
 
     /// Whether the person has let go.
@@ -452,7 +550,7 @@ impl Plant {
     pub fn advance_to(&mut self, t: f64) -> u64 {
         let mut taken = 0;
         // The relative tolerance keeps a target exactly on the grid from costing an extra step.
-        while self.released && self.outcome().is_none() && self.sim.t() < t - 1e-9 * self.h {
+        while self.released && self.outcome().is_none() && self.t() < t - 1e-9 * self.h {
             self.substep();
             taken += 1;
         }
@@ -467,10 +565,22 @@ impl Plant {
         let t_end = (self.n + 1) as f64 * self.h;
         // At most a few events fit in one substep (Hybrid stops a Zeno run itself).
         for _ in 0..16 {
-            let t0 = self.sim.t();
+            let t0 = self.t();
             let tau_swing = self.hold(t_end - t0);
             if self.end.is_some() {
                 return; // the held torques tip the foot at once
+            }
+            if self.roll.is_some() {
+                match self.roll_advance(t_end, tau_swing) {
+                    RollAdvance::Grid => break,
+                    RollAdvance::Event => {
+                        if self.t() >= t_end - 1e-9 * self.h {
+                            break;
+                        }
+                        continue;
+                    }
+                    RollAdvance::Ended => return,
+                }
             }
             let advance = self.sim.advance();
             self.integrate_swing_foot(self.sim.t() - t0, tau_swing);
@@ -493,7 +603,7 @@ impl Plant {
                 Advance::Ended(_) => return,
             }
         }
-        self.n = (self.sim.t() / self.h).round() as u64;
+        self.n = (self.t() / self.h).round() as u64;
         self.stats.substeps += 1;
     }
 
@@ -501,9 +611,18 @@ impl Plant {
     /// torques in [`Hybrid`] and checks the ZMP. Returns the swing ankle's held torque.
     fn hold(&mut self, dt: f64) -> f64 {
         let point = *self.sim.point();
-        let x = point.state();
         let stance = self.sim.controller().stance();
         let swing = stance.other();
+        // The legs and the swing leg's acceleration (under the torques held so far).
+        let (x, ddth_swing) = match &self.roll {
+            None => (point.state(), point.dx[3]),
+            Some(r) => {
+                let rs = roll_state(&r.x);
+                let (tau_st, q_theta) = self.roll_inputs(&self.applied);
+                let (_, dd) = foot_roll::forward_dynamics(self.model(), &r.foot, &rs, tau_st, &q_theta);
+                (rs.to_flat(), dd[1])
+            }
+        };
         let q = self.joints();
         let dq = self.joint_velocities();
         let mut tau = [0.0; JOINTS];
@@ -514,7 +633,7 @@ impl Plant {
         // over dt predicted from its current acceleration.
         let law = self.laws[swing.ankle()];
         let i_f = self.feet.inertia;
-        let (th, dth, ddth) = (x.theta[1], x.dtheta[1], point.dx[3]);
+        let (th, dth, ddth) = (x.theta[1], x.dtheta[1], ddth_swing);
         tau[swing.ankle()] = if dt > 0.0 {
             let th1 = th + dt * dth + 0.5 * dt * dt * ddth;
             let dth1 = dth + dt * ddth;
@@ -532,18 +651,25 @@ impl Plant {
         self.sim.update_controller(|c| c.tau = tau);
         // A torque that jumps at a sample can put an edge moment past zero at once, which no
         // crossing inside the substep would show.
-        let x = self.sim.point().state();
-        let moments = self.sim.controller().edge_moments(self.model(), &x);
-        if self.sim.controller().departed.is_none() {
-            if let Some(edge) = moments.iter().position(|&m| m >= 0.0) {
-                self.sim.update_controller(|c| c.departed = Some(edge));
-                self.depart();
+        if self.roll.is_none() {
+            let x = self.sim.point().state();
+            let moments = self.sim.controller().edge_moments(self.model(), &x);
+            if self.sim.controller().departed.is_none() {
+                if let Some(edge) = moments.iter().position(|&m| m >= 0.0) {
+                    self.sim.update_controller(|c| c.departed = Some(edge));
+                    self.depart();
+                }
             }
         }
 
-        // The stance foot passes the stance ankle's torque to the ground.
-        let r_n = self.sim.point().reaction.r_n;
-        self.zmp = ecc_core::contact::zmp(tau[stance.ankle()], r_n);
+        // The stance foot passes the stance ankle's torque to the ground; a rolling foot stands
+        // on its edge.
+        if let Some(r) = &self.roll {
+            self.zmp = Some(r.foot.c());
+        } else {
+            let r_n = self.sim.point().reaction.r_n;
+            self.zmp = ecc_core::contact::zmp(tau[stance.ankle()], r_n);
+        }
         let inside = self
             .zmp
             .is_some_and(|z| -self.feet.heel <= z && z <= self.feet.toe);
@@ -568,14 +694,223 @@ impl Plant {
     }
 
     /// The stance foot leaves flat contact ([`HeldTorques`] knows over which edge): with
-    /// [`FootContact::Tip`] the walk ends here as a fall.
+    /// [`FootContact::Tip`] the walk ends here as a fall, with [`FootContact::Rolling`] the
+    /// rolling phase starts.
     fn depart(&mut self) {
         self.stats.departures += 1;
-        if self.feet.contact == FootContact::Tip {
-            self.end = Some(Outcome::Fell {
-                t: self.sim.t(),
-                reason: FallReason::FootTipped,
+        match self.feet.contact {
+            FootContact::Count => {}
+            FootContact::Tip => self.tipped(),
+            FootContact::Rolling => self.enter_roll(),
+        }
+    }
+
+    fn tipped(&mut self) {
+        self.end = Some(Outcome::Fell {
+            t: self.t(),
+            reason: FallReason::FootTipped,
+        });
+    }
+
+    /// The rolling phase starts at the current flat state: the foot still flat and at rest on the
+    /// edge [`HeldTorques`] departed over, the legs unchanged ([`RollState::enter`]). A sole of
+    /// zero length on that side has no edge to roll about: the foot tips over its ankle.
+    fn enter_roll(&mut self) {
+        let edge = self.sim.controller().departed.unwrap_or(TOE);
+        let foot = if edge == TOE {
+            RollingFoot::toe(self.feet.toe, self.feet.inertia)
+        } else {
+            RollingFoot::heel(self.feet.heel, self.feet.inertia)
+        };
+        let Ok(foot) = foot else {
+            self.tipped();
+            return;
+        };
+        let t = self.sim.t();
+        let rs = RollState::enter(&self.sim.point().state(), self.model().params().phi);
+        let v = rs.to_vector();
+        let x = X7::from_fn(|i, _| if i < 6 { v[i] } else { self.roll_work });
+        self.roll = Some(Rolling { foot, edge, t, x });
+        self.last_roll_entry = Some(RollRecord {
+            t,
+            edge,
+            state: rs,
+            work: self.roll_work,
+        });
+    }
+
+    /// The stance ankle's torque and the generalized force `S u` on `theta` of held torques.
+    fn roll_inputs(&self, tau: &[f64; JOINTS]) -> (f64, Vector2<f64>) {
+        let stance = self.sim.controller().stance();
+        let (u, _) = robot::compass_inputs(tau, stance);
+        (tau[stance.ankle()], S * u)
+    }
+
+    /// The rolling phase's derivative under held inputs.
+    fn roll_deriv(
+        model: &CompassModel,
+        foot: &RollingFoot,
+        x: &X7,
+        tau_st: f64,
+        q_theta: &Vector2<f64>,
+    ) -> X7 {
+        let rs = roll_state(x);
+        let (ddpsi, dd) = foot_roll::forward_dynamics(model, foot, &rs, tau_st, q_theta);
+        let w = foot_roll::power(&rs, tau_st, q_theta);
+        X7::from_column_slice(&[rs.dpsi, rs.dtheta[0], rs.dtheta[1], ddpsi, dd[0], dd[1], w])
+    }
+
+    /// The rolling phase's guards at `x` under held inputs ([`ecc_sim::FallConfig`] as
+    /// [`Hybrid`] applies it; NaN: not armed).
+    fn roll_guards(&self, foot: &RollingFoot, x: &X7, tau_st: f64, q_theta: &Vector2<f64>) -> [f64; NRG] {
+        let model = self.model();
+        let rs = roll_state(x);
+        let phi = model.params().phi;
+        let sb = foot.sign() * rs.beta(phi);
+        let falls = self.sim.config().falls;
+        let mut g = [f64::NAN; NRG];
+        g[R_SLAP] = -sb;
+        g[R_TIP] = sb - self.feet.tip_angle;
+        let f = foot_roll::pivot_force(model, foot, &rs, tau_st, q_theta);
+        if falls.lift_off {
+            g[R_LIFT] = -f.r_n;
+        }
+        if let Some(mu) = falls.friction {
+            g[R_SLIP] = f.r_t.abs() - mu * f.r_n;
+        }
+        g[R_HIP] = falls.hip_height_min * model.params().l - foot_roll::hip_height(model, foot, &rs);
+        if falls.backward {
+            g[R_BACK] = -rs.dtheta[0];
+        }
+        g[R_STRIKE] = -foot_roll::swing_foot_clearance(model, foot, &rs);
+        g
+    }
+
+    /// Integrates the rolling phase to `t_end` (RK4 on [`X7`] with the held torques), or to its
+    /// first event before: a slap (back to [`Hybrid`]), or a fall.
+    fn roll_advance(&mut self, t_end: f64, tau_swing: f64) -> RollAdvance {
+        let Some(r) = self.roll else {
+            return RollAdvance::Ended;
+        };
+        let model = *self.model();
+        let (tau_st, q_theta) = self.roll_inputs(&self.applied);
+        let foot = r.foot;
+        let rk4 = |s: f64| {
+            let mut f = |_t: f64, x: &X7| Self::roll_deriv(&model, &foot, x, tau_st, &q_theta);
+            ecc_core::rk4::rk4_step(&mut f, 0.0, &r.x, s)
+        };
+        let span = t_end - r.t;
+        let x1 = rk4(span);
+        if !x1.iter().all(|v| v.is_finite()) {
+            self.end = Some(Outcome::Error {
+                t: r.t,
+                reason: SimErrorKind::NonFiniteState,
             });
+            return RollAdvance::Ended;
+        }
+        let g0 = self.roll_guards(&foot, &r.x, tau_st, &q_theta);
+        let g1 = self.roll_guards(&foot, &x1, tau_st, &q_theta);
+        // (guard, tau_lo, tau_hi) of the first event.
+        let mut fired: [Option<(f64, f64)>; NRG] = [None; NRG];
+        for i in 0..NRG {
+            if i == R_SLAP && g0[i] >= 0.0 && g1[i] > 0.0 {
+                // A grazing entry whose first step already points back to flat: the foot
+                // slaps at the step's end (its `dpsi` of the order of the integration error).
+                fired[i] = Some((span, span));
+                continue;
+            }
+            if !(g0[i] < 0.0 && g1[i] >= 0.0) {
+                continue;
+            }
+            let root = isolate(
+                |s| self.roll_guards(&foot, &rk4(s), tau_st, &q_theta)[i],
+                span,
+                g0[i],
+                g1[i],
+                DEFAULT_TIME_TOL,
+                200,
+            );
+            if i == R_STRIKE {
+                let x = rk4(root.tau_hi);
+                if x[1] - x[2] <= 0.0 {
+                    continue; // the mid-stance scuff, not an impact
+                }
+            }
+            fired[i] = Some((root.tau_lo, root.tau_hi));
+        }
+        let first = (0..NRG)
+            .filter_map(|i| fired[i].map(|(_, hi)| (i, hi)))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        let Some((first, s_ev)) = first else {
+            self.roll_to(t_end, x1, span, tau_swing);
+            return RollAdvance::Grid;
+        };
+        let x_ev = if s_ev == span { x1 } else { rk4(s_ev) };
+        let t_ev = r.t + s_ev;
+        self.roll_to(t_ev, x_ev, s_ev, tau_swing);
+        // Guards whose bracket reaches the first event's time fire with it; falls first.
+        let coincident = |i: usize| i == first || fired[i].is_some_and(|(lo, _)| lo <= s_ev);
+        let fall = [
+            (R_TIP, FallReason::FootTipped),
+            (R_LIFT, FallReason::StanceFootLiftOff),
+            (R_SLIP, FallReason::Slip),
+            (R_HIP, FallReason::HipTooLow),
+            (R_BACK, FallReason::Backward),
+            (R_STRIKE, FallReason::StrikeWhileRolling),
+        ]
+        .into_iter()
+        .find(|&(i, _)| coincident(i));
+        if let Some((_, reason)) = fall {
+            self.end = Some(Outcome::Fell { t: t_ev, reason });
+            return RollAdvance::Ended;
+        }
+        self.slap();
+        if self.outcome().is_some() {
+            RollAdvance::Ended
+        } else {
+            RollAdvance::Event
+        }
+    }
+
+    /// Moves the rolling phase to `(t, x)`, `dt` after where it was, with the swing foot and the
+    /// rolling statistics.
+    fn roll_to(&mut self, t: f64, x: X7, dt: f64, tau_swing: f64) {
+        let phi = self.model().params().phi;
+        if let Some(r) = &mut self.roll {
+            r.t = t;
+            r.x = x;
+            self.stats.roll_time += dt;
+            let beta = roll_state(&x).beta(phi).abs();
+            self.stats.max_roll_angle = self.stats.max_roll_angle.max(beta);
+        }
+        self.integrate_swing_foot(dt, tau_swing);
+    }
+
+    /// The foot slaps back flat ([`foot_roll::slap`]) and [`Hybrid`] takes over at that time and
+    /// state; the edges are watched again, and a foot whose edge moment is already past zero
+    /// starts to roll again at once, from rest.
+    fn slap(&mut self) {
+        let Some(r) = self.roll.take() else {
+            return;
+        };
+        let pre = roll_state(&r.x);
+        let (post, dk) = foot_roll::slap(self.model(), &r.foot, &pre);
+        self.roll_work = r.x[6];
+        self.stats.slaps += 1;
+        self.last_slap = Some(SlapRecord {
+            pre: RollRecord {
+                t: r.t,
+                edge: r.edge,
+                state: pre,
+                work: self.roll_work,
+            },
+            post,
+            energy_change: dk,
+        });
+        self.sim.update_controller(|c| c.departed = None);
+        self.sim.restart(r.t, &post);
+        if self.sim.ended().is_none() && self.sim.controller().departed.is_some() {
+            self.depart();
         }
     }
 
@@ -604,6 +939,9 @@ impl Plant {
 
     /// The compass state `[stance, swing]` (velocities zero while held).
     pub fn state(&self) -> CompassState {
+        if let Some(r) = &self.roll {
+            return roll_state(&r.x).to_flat();
+        }
         let mut x = self.sim.point().state();
         if !self.released {
             x.dtheta = ecc_core::nalgebra::Vector2::zeros();
@@ -629,9 +967,13 @@ impl Plant {
     pub fn foot_angles(&self) -> ([f64; 2], [f64; 2]) {
         let phi = self.model().params().phi;
         let dpsi = if self.released { self.swing.dpsi } else { 0.0 };
+        let (st, dst) = match &self.roll {
+            Some(r) => (r.x[0], r.x[3]),
+            None => (phi, 0.0),
+        };
         match self.stance() {
-            Leg::A => ([phi, self.swing.psi], [0.0, dpsi]),
-            Leg::B => ([self.swing.psi, phi], [dpsi, 0.0]),
+            Leg::A => ([st, self.swing.psi], [dst, dpsi]),
+            Leg::B => ([self.swing.psi, st], [dpsi, dst]),
         }
     }
 
@@ -667,14 +1009,48 @@ impl Plant {
 
     /// How far the hip has moved along +x since the start, m.
     pub fn distance(&self) -> f64 {
+        if let Some(r) = &self.roll {
+            // The ankle: the pivot (`c` along the flat sole from the flat ankle) plus its offset.
+            let rs = roll_state(&r.x);
+            let phi = self.model().params().phi;
+            let c = r.foot.c();
+            let ankle = self.sim.stance_foot()[0] + c * phi.cos() + foot_roll::ankle_offset(&r.foot, &rs)[0];
+            let hip = self.model().kinematics(&rs.theta).hip;
+            return ankle + hip[0] - self.hip_x0;
+        }
         let hip = self.model().kinematics(&self.sim.point().state().theta).hip;
         self.sim.stance_foot()[0] + hip[0] - self.hip_x0
     }
 
     /// Mechanical energy of the legs (Eq. 9, zero potential at the stance foot), J; the feet's
-    /// spin is not included.
+    /// spin is not included. While the stance foot rolls: `E_r` of [`foot_roll::energy`] (the
+    /// potential zero at the flat foot's ankle, the stance foot's spin included).
     pub fn energy(&self) -> f64 {
+        if let Some(r) = &self.roll {
+            return foot_roll::energy(self.model(), &r.foot, &roll_state(&r.x));
+        }
         self.model().energy(&self.state())
+    }
+
+    /// The rolling state and its pivot edge ([`TOE`] or [`HEEL`]) while the stance foot rolls.
+    pub fn rolling(&self) -> Option<(usize, RollState)> {
+        self.roll.map(|r| (r.edge, roll_state(&r.x)))
+    }
+
+    /// The motors' work over the rolling phases so far (the current one included), J: with
+    /// [`Self::energy`] while rolling, `E_r` changes by exactly this (to the integration error).
+    pub fn rolling_work(&self) -> f64 {
+        self.roll.map_or(self.roll_work, |r| r.x[6])
+    }
+
+    /// The last rolling phase's start.
+    pub fn last_roll_entry(&self) -> Option<&RollRecord> {
+        self.last_roll_entry.as_ref()
+    }
+
+    /// The last foot slap.
+    pub fn last_slap(&self) -> Option<&SlapRecord> {
+        self.last_slap.as_ref()
     }
 
     /// The ZMP at the last sample, m from the stance ankle along the ground (`None` when
@@ -724,6 +1100,7 @@ mod tests {
                 toe: 0.06,
                 landing_tolerance: 0.05,
                 contact: FootContact::Tip,
+                tip_angle: 0.35,
             },
             h: 1e-3,
             falls: FallConfig::default(),
@@ -918,5 +1295,236 @@ mod tests {
             plants[0].steps() >= 1,
             "the test should walk through a heel strike"
         );
+    }
+
+    fn rolling_cfg() -> PlantConfig {
+        let mut c = cfg(0.0);
+        c.feet.contact = FootContact::Rolling;
+        c
+    }
+
+    /// Substeps until `done` holds (or 1 s passes, or the walk ends); returns whether it held.
+    fn run_until(p: &mut Plant, mut done: impl FnMut(&Plant) -> bool) -> bool {
+        for _ in 0..1000 {
+            if done(p) {
+                return true;
+            }
+            if p.outcome().is_some() {
+                return false;
+            }
+            p.substep();
+        }
+        done(p)
+    }
+
+    /// A stance-ankle torque of 1.5 N m (the sole carries 0.03 R_n ~ 1.1 N m behind the ankle)
+    /// for 6 ms from t = 5 ms, then none: the foot rolls onto its heel, stops, falls back and
+    /// slaps. Returns the plant just after the substep of the slap.
+    fn heel_roll_and_slap() -> Plant {
+        let mut p = Plant::new(&rolling_cfg()).unwrap();
+        p.release();
+        p.advance_to(0.005);
+        let mut tau = [0.0; 3];
+        tau[ANKLE_A] = 1.5;
+        p.set_torques(tau);
+        p.advance_to(0.011);
+        assert_eq!(p.rolling().map(|(e, _)| e), Some(HEEL), "{:?}", p.outcome());
+        p.set_torques([0.0; 3]);
+        assert!(run_until(&mut p, |p| p.stats().slaps > 0), "{:?}", p.outcome());
+        p
+    }
+
+    /// Over a rolling phase inside the plant `E_r` changes by the motors' work, and the slap
+    /// loses exactly the kinetic energy `dK` of `foot_roll::slap` (the Hybrid run resumes from
+    /// that state).
+    #[test]
+    fn rolling_phase_balances_energy_and_the_slap_loses_dk() {
+        let p = heel_roll_and_slap();
+        let model = *p.model();
+        let foot = RollingFoot::heel(0.03, 1e-3).unwrap();
+        let entry = *p.last_roll_entry().unwrap();
+        let slap = *p.last_slap().unwrap();
+        let de = foot_roll::energy(&model, &foot, &slap.pre.state)
+            - foot_roll::energy(&model, &foot, &entry.state);
+        let w = slap.pre.work - entry.work;
+        println!(
+            "rolled {:.4} s, max |beta| {:.4e} rad, dE_r {de:.6e} J, W {w:.6e} J, error {:.3e} J",
+            slap.pre.t - entry.t,
+            p.stats().max_roll_angle,
+            de - w
+        );
+        assert!(w.abs() > 1e-3, "the motor should work on the rolling foot ({w})");
+        assert!((de - w).abs() <= 1e-9, "dE_r {de} vs W {w}");
+        // The slap: Hybrid resumed at the slap's time from the post-slap state.
+        let resumed = p.hybrid().pre_event_point();
+        assert_eq!(resumed.t, slap.pre.t);
+        let post = resumed.state();
+        let k_pre = foot_roll::kinetic_energy(&model, &foot, &slap.pre.state);
+        let dk = model.kinetic_energy(&post) - k_pre;
+        println!(
+            "slap: dpsi {:.4e} rad/s, dK {:.6e} J, plant {dk:.6e} J",
+            slap.pre.state.dpsi, slap.energy_change
+        );
+        assert!(slap.energy_change < -1e-6, "{}", slap.energy_change);
+        assert!((dk - slap.energy_change).abs() <= 1e-12 * slap.energy_change.abs());
+        // And the whole energy jump: dK, and the potential of the ankle's height `c sin beta`
+        // (the located slap's `beta` is within the event tolerance of 0).
+        let jump = model.energy(&post) - foot_roll::energy(&model, &foot, &slap.pre.state);
+        let m_t = model.params().m_h + 2.0 * model.params().m;
+        let bound = 1e-12 * slap.energy_change.abs() + m_t * 9.81 * 0.03 * slap.pre.state.beta(0.0).abs();
+        assert!(
+            (jump - slap.energy_change).abs() <= bound,
+            "{jump} vs {}",
+            slap.energy_change
+        );
+        assert_eq!((p.stats().slaps, p.stats().departures), (1, 1));
+    }
+
+    /// The slap is located inside the substep: `beta` is zero to the event tolerance there, and
+    /// the time is off the grid.
+    #[test]
+    fn the_slap_is_located_inside_the_substep() {
+        let p = heel_roll_and_slap();
+        let slap = *p.last_slap().unwrap();
+        let x = slap.pre.state;
+        let beta = x.beta(0.0);
+        println!("slap at t = {}, beta {beta:e}, dpsi {:e}", slap.pre.t, x.dpsi);
+        assert!(x.dpsi > 0.1, "falling back onto the sole, {}", x.dpsi);
+        // Just past the surface (slap guard -sign(c) beta = beta >= 0), within the tolerance.
+        assert!(beta >= 0.0 && beta <= x.dpsi * 1e-12, "beta {beta:e}");
+        let t = slap.pre.t;
+        let off_grid = (t / p.h() - (t / p.h()).round()).abs() * p.h();
+        assert!(off_grid > 1e-9, "t = {t}");
+        assert!(p.rolling().is_none());
+        assert!(p.stats().roll_time > 0.005 && (p.stats().roll_time - (t - 0.005)).abs() < 1e-12);
+    }
+
+    /// Entering the rolling phase changes nothing of the legs: the rolling state at a located
+    /// entry (inside a substep) is the flat state there, the foot flat and at rest, and the
+    /// energy and joints read on.
+    #[test]
+    fn theta_and_dtheta_are_continuous_at_entry() {
+        let base = Plant::new(&cfg(0.0)).unwrap();
+        let r_n = base.hybrid().point().reaction.r_n;
+        let mut found = 0;
+        for frac in [0.90, 0.95, 0.98] {
+            let mut p = Plant::new(&rolling_cfg()).unwrap();
+            let mut tau = [0.0; 3];
+            tau[ANKLE_A] = frac * 0.03 * r_n;
+            tau[HIP] = -3.0;
+            p.set_torques(tau);
+            p.release();
+            if !run_until(&mut p, |p| p.rolling().is_some()) {
+                continue;
+            }
+            let entry = *p.last_roll_entry().unwrap();
+            if entry.t == 0.0 {
+                continue;
+            }
+            // Hybrid stopped at the located departure.
+            let flat = p.hybrid().point();
+            assert_eq!(flat.t, entry.t);
+            assert_eq!(entry.state.to_flat(), flat.state());
+            assert_eq!((entry.state.psi, entry.state.dpsi), (0.0, 0.0));
+            assert_eq!(entry.edge, HEEL);
+            let off_grid = (entry.t / p.h() - (entry.t / p.h()).round()).abs() * p.h();
+            assert!(off_grid > 1e-9);
+            let foot = RollingFoot::heel(0.03, 1e-3).unwrap();
+            let (e_r, e_flat) = (
+                foot_roll::energy(p.model(), &foot, &entry.state),
+                p.model().energy(&flat.state()),
+            );
+            assert!((e_r - e_flat).abs() <= 1e-12 * e_flat.abs(), "{e_r} vs {e_flat}");
+            found += 1;
+        }
+        assert!(found >= 1, "no located entry");
+    }
+
+    /// A torque beyond the heel rolls the foot onto its heel (`beta < 0`), one beyond the toe
+    /// onto its toe (`beta > 0`); the accessors read the rolling foot.
+    #[test]
+    fn toe_and_heel_both_roll() {
+        for (t_st, edge) in [(1.5, HEEL), (-3.0, TOE)] {
+            let mut p = Plant::new(&rolling_cfg()).unwrap();
+            p.release();
+            p.advance_to(0.005);
+            let mut tau = [0.0; 3];
+            tau[ANKLE_A] = t_st;
+            p.set_torques(tau);
+            p.advance_to(0.015);
+            let (e, x) = p.rolling().unwrap_or_else(|| panic!("{t_st}: {:?}", p.outcome()));
+            assert_eq!(e, edge);
+            let sign = if edge == TOE { 1.0 } else { -1.0 };
+            assert!(sign * x.psi > 1e-3 && sign * x.dpsi > 0.0, "{t_st}: {x:?}");
+            let c = if edge == TOE { 0.06 } else { -0.03 };
+            assert_eq!(p.zmp(), Some(c));
+            assert_eq!(p.foot_angles().0[0], x.psi);
+            assert_eq!(p.foot_angles().1[0], x.dpsi);
+            assert_eq!(p.state(), x.to_flat());
+            assert_eq!(
+                p.joints(),
+                robot::joints_from_angles(x.theta[0], x.theta[1], x.psi, p.foot_angles().0[1])
+            );
+            assert!((p.t() - 0.015).abs() < 1e-12);
+            assert!(p.stats().roll_time > 0.0095);
+        }
+    }
+
+    /// A torque held beyond the sole turns the foot until it tips past `tip_angle`: a
+    /// `foot tipped` fall at the located instant.
+    #[test]
+    fn a_torque_held_beyond_the_sole_tips_the_rolling_foot() {
+        for (t_st, tip) in [(3.0, 0.35), (-4.0, 0.2)] {
+            let mut c = rolling_cfg();
+            c.feet.tip_angle = tip;
+            let mut p = Plant::new(&c).unwrap();
+            p.release();
+            p.advance_to(0.005);
+            let mut tau = [0.0; 3];
+            tau[ANKLE_A] = t_st;
+            p.set_torques(tau);
+            p.advance_to(1.0);
+            let Some(Outcome::Fell { t, reason }) = p.outcome() else {
+                panic!("{:?}", p.outcome());
+            };
+            println!(
+                "{t_st}: {reason:?} at {t}, max roll {:.6}",
+                p.stats().max_roll_angle
+            );
+            assert_eq!(reason, FallReason::FootTipped, "{t_st}");
+            let (_, x) = p.rolling().unwrap();
+            let over = x.beta(0.0).abs() - tip;
+            assert!((0.0..1e-9).contains(&over), "{over:e}");
+            assert!((p.stats().max_roll_angle - tip).abs() < 1e-9);
+            assert_eq!(p.t(), t);
+        }
+    }
+
+    /// With `rolling` too, the flat path is `count`'s bit for bit while the ZMP stays on the sole.
+    #[test]
+    fn rolling_changes_nothing_while_the_foot_is_flat() {
+        let mut plants = [FootContact::Count, FootContact::Rolling].map(|contact| {
+            let mut c = cfg(0.0);
+            c.feet.contact = contact;
+            let mut p = Plant::new(&c).unwrap();
+            p.release();
+            p
+        });
+        for k in 0..3000 {
+            let tau = [0.3 * (k as f64 * 0.01).sin(), 0.2, -0.1];
+            for p in &mut plants {
+                p.set_torques(tau);
+                p.advance_to((k + 1) as f64 * 1e-3);
+            }
+            let [a, b] = &plants;
+            assert_eq!(a.hybrid().point().x, b.hybrid().point().x, "at {k} ms");
+            assert_eq!(a.foot_angles(), b.foot_angles());
+            assert_eq!(a.energy(), b.energy());
+            if a.outcome().is_some() {
+                break;
+            }
+        }
+        assert_eq!(plants[1].stats().departures, 0);
+        assert!(plants[0].steps() >= 1);
     }
 }

@@ -753,6 +753,7 @@ fn fall_reason_code(r: FallReason) -> &'static str {
         FallReason::Slip => "slip",
         FallReason::NoLiftOffAtImpact => "no_lift_off_at_impact",
         FallReason::FootTipped => "foot_tipped",
+        FallReason::StrikeWhileRolling => "strike_while_rolling",
     }
 }
 

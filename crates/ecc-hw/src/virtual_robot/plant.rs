@@ -40,7 +40,10 @@
 //!   drops the hip too low or stops (`backward`). A heel strike while the stance foot rolls (the
 //!   swing foot landing during toe-off) is not modelled yet and ends the walk as
 //!   `strike while rolling`; the walker's sole bound keeps rolling rare, and a toe-off impact map
-//!   is future work. Falls of the flat foot (hip too low, backward, lift-off, no lift-off at
+//!   is future work. While the foot rolls, the accessors read the rolling state (the stance
+//!   foot's `psi`, the encoders through it, the ZMP at the edge) and [`Plant::energy`] is the
+//!   rolling phase's `E_r`, which changes by [`Plant::rolling_work`] (the motors' work,
+//!   [`foot_roll::power`] integrated with the state). Falls of the flat foot (hip too low, backward, lift-off, no lift-off at
 //!   impact, optional slip) are [`Hybrid`]'s.
 //! - **No joint friction** is modelled: a swing ankle commanded zero torque lets its foot spin
 //!   freely — and the MIT torque field has no exact zero (code `0x7FF` is −4.4 mN·m over the Mini
@@ -52,8 +55,8 @@
 //!
 //! The input is one [`JointLaw`] per motor, the MIT law in joint coordinates, which the plant
 //! samples at the start of each substep of length `h` and holds (zero-order hold of the motor
-//! torques, set through [`Hybrid::update_controller`]); after a heel strike inside a substep
-//! the laws are sampled again for the rest of it. The hip and stance-ankle torques are sampled
+//! torques, set through [`Hybrid::update_controller`]); after an event inside a substep (a heel
+//! strike, the foot leaving flat contact, a slap) the laws are sampled again for the rest of it. The hip and stance-ankle torques are sampled
 //! explicitly. The swing ankle drives a foot of tiny inertia, where an explicitly held stiff law
 //! would diverge at any practical `h` (a real driver closes its loop at ~20 kHz), so its held
 //! torque is the law's value at the end of a backward-Euler step of the foot — stable for any
@@ -557,7 +560,10 @@ impl Plant {
         taken
     }
 
-    /// One substep `[n h, (n + 1) h]`, with any heel strikes inside it.
+    /// One substep `[n h, (n + 1) h]`, with any heel strikes inside it. While the stance foot
+    /// rolls, the plant integrates the rolling phase itself ([`FootContact::Rolling`]); at a slap
+    /// [`Hybrid`] takes over again inside the substep, and the laws are sampled again after every
+    /// event.
     pub fn substep(&mut self) {
         if !self.released || self.outcome().is_some() {
             return;
@@ -1064,7 +1070,8 @@ impl Plant {
         &self.stats
     }
 
-    /// The simulator underneath (read-only).
+    /// The simulator underneath (read-only). While the stance foot rolls, its point stays where
+    /// the rolling phase started ([`Self::rolling`] has the state).
     pub fn hybrid(&self) -> &Hybrid<HeldTorques> {
         &self.sim
     }
@@ -1321,7 +1328,13 @@ mod tests {
     /// for 6 ms from t = 5 ms, then none: the foot rolls onto its heel, stops, falls back and
     /// slaps. Returns the plant just after the substep of the slap.
     fn heel_roll_and_slap() -> Plant {
-        let mut p = Plant::new(&rolling_cfg()).unwrap();
+        heel_roll_and_slap_at(1e-3)
+    }
+
+    fn heel_roll_and_slap_at(h: f64) -> Plant {
+        let mut c = rolling_cfg();
+        c.h = h;
+        let mut p = Plant::new(&c).unwrap();
         p.release();
         p.advance_to(0.005);
         let mut tau = [0.0; 3];
@@ -1526,5 +1539,79 @@ mod tests {
         }
         assert_eq!(plants[1].stats().departures, 0);
         assert!(plants[0].steps() >= 1);
+    }
+
+    /// A swing foot that lands while the stance foot rolls on its toe ends the walk as
+    /// `strike while rolling` (not modelled), at the located instant the swing foot reaches the
+    /// ground with the legs crossed.
+    #[test]
+    fn a_heel_strike_while_rolling_ends_the_walk() {
+        // The walk of the fingerprint test above, up to its first heel strike.
+        let walk = |k: u32| [0.3 * (f64::from(k) * 0.01).sin(), 0.2, -0.1];
+        let mut reference = Plant::new(&rolling_cfg()).unwrap();
+        reference.release();
+        let mut k = 0;
+        while reference.steps() == 0 && reference.outcome().is_none() && k < 3000 {
+            reference.set_torques(walk(k));
+            k += 1;
+            reference.advance_to(f64::from(k) * 1e-3);
+        }
+        assert_eq!(reference.steps(), 1, "{:?}", reference.outcome());
+        let k_hs = k;
+        let mut found = 0;
+        for lead in [10, 20, 40, 80] {
+            let mut p = Plant::new(&rolling_cfg()).unwrap();
+            p.release();
+            for k in 0..k_hs + 200 {
+                let mut tau = walk(k);
+                if k + lead >= k_hs {
+                    tau[ANKLE_A] = -3.0; // beyond the toe: the foot rolls onto it
+                }
+                p.set_torques(tau);
+                p.advance_to(f64::from(k + 1) * 1e-3);
+            }
+            let outcome = p.outcome();
+            println!(
+                "lead {lead}: {outcome:?}, max roll {:.4}",
+                p.stats().max_roll_angle
+            );
+            let Some(Outcome::Fell {
+                t,
+                reason: FallReason::StrikeWhileRolling,
+            }) = outcome
+            else {
+                continue;
+            };
+            let (edge, x) = p.rolling().unwrap();
+            assert_eq!(edge, TOE);
+            assert!(x.theta[0] - x.theta[1] > 0.0);
+            let foot = RollingFoot::toe(0.06, 1e-3).unwrap();
+            let clearance = foot_roll::swing_foot_clearance(p.model(), &foot, &x);
+            assert!((-1e-9..=0.0).contains(&clearance), "{clearance:e}");
+            assert_eq!(p.t(), t);
+            assert_eq!(p.steps(), 0);
+            found += 1;
+        }
+        assert!(found >= 2, "too few strikes while rolling ({found})");
+    }
+
+    /// The energy balance's error is RK4's: halving the substep divides it by about 16.
+    #[test]
+    fn the_rolling_energy_error_converges_at_fourth_order() {
+        let err = |h: f64| {
+            let p = heel_roll_and_slap_at(h);
+            let model = *p.model();
+            let foot = RollingFoot::heel(0.03, 1e-3).unwrap();
+            let (entry, slap) = (*p.last_roll_entry().unwrap(), *p.last_slap().unwrap());
+            let de = foot_roll::energy(&model, &foot, &slap.pre.state)
+                - foot_roll::energy(&model, &foot, &entry.state);
+            de - (slap.pre.work - entry.work)
+        };
+        let (e1, e2) = (err(1e-3), err(5e-4));
+        println!(
+            "energy error: h = 1 ms {e1:.3e} J, 0.5 ms {e2:.3e} J, ratio {:.1}",
+            e1 / e2
+        );
+        assert!((8.0..32.0).contains(&(e1 / e2)), "{e1:e} {e2:e}");
     }
 }

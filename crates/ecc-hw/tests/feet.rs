@@ -8,7 +8,7 @@
 use ecc_hw::motor::{Fresh, JointReading};
 use ecc_hw::robot::JOINTS;
 use ecc_hw::virtual_robot::config::VirtualRobotConfig;
-use ecc_hw::virtual_robot::plant::Plant;
+use ecc_hw::virtual_robot::plant::{FootContact, Plant};
 use ecc_hw::walker::{Walker, WalkerConfig};
 use ecc_sim::Outcome;
 
@@ -30,14 +30,27 @@ struct Walk {
     principal: f64,
     /// Ticks the sole bound clamped.
     sole_limited: u32,
+    /// The plant's stance foot: departures from flat, time rolled (s), slaps.
+    departures: u32,
+    roll_time: f64,
+    slaps: u32,
 }
 
 fn robot(mismatch: f64, seed: Option<u64>) -> VirtualRobotConfig {
-    VirtualRobotConfig {
+    let mut vr = VirtualRobotConfig {
         mismatch,
         mismatch_seed: seed,
         ..VirtualRobotConfig::default()
+    };
+    // The measurement may compare the contact models; the tests run the default.
+    if let Ok(c) = std::env::var("FEET_CONTACT") {
+        vr.feet.contact = match c.as_str() {
+            "count" => FootContact::Count,
+            "tip" => FootContact::Tip,
+            _ => FootContact::Rolling,
+        };
     }
+    vr
 }
 
 /// The walker against the plant of `vr` for `seconds`, encoders of `counts` per turn.
@@ -109,6 +122,9 @@ fn walk(vr: &VirtualRobotConfig, wcfg: WalkerConfig, seconds: f64, counts: f64) 
         u_st_p99: p99,
         principal: principal as f64 / u_st.len().max(1) as f64,
         sole_limited: limited,
+        departures: plant.stats().departures,
+        roll_time: plant.stats().roll_time,
+        slaps: plant.stats().slaps,
     }
 }
 
@@ -124,7 +140,7 @@ fn matrix() -> Vec<(String, VirtualRobotConfig)> {
     v
 }
 
-/// Issue 14: on the honest plant (the stance foot tips when the ZMP leaves its sole), every plant
+/// Issue 14: on the honest plant (the stance foot rolls when the ZMP leaves its sole), every plant
 /// of the matrix walks 12 s on the defaults with the plant's own ZMP at least 5 mm inside the
 /// sole after the first step, on both encoder resolutions (MIT 16384, DYNAMIXEL 4096 counts).
 #[test]
@@ -142,21 +158,35 @@ fn every_plant_of_the_matrix_walks_with_the_foot_flat() {
                 "{name}, {counts} counts: margin {} mm",
                 w.margin * 1e3
             );
+            assert_eq!(
+                (w.departures, w.roll_time),
+                (0, 0.0),
+                "{name}, {counts} counts: the foot left flat"
+            );
         }
     }
 }
 
 /// The same walk without the sole bound (a sole as long as the leg) and with the gains of
-/// before (K_P1 100, K_D1 10): the ankle commands what the sole cannot carry, and the honest
-/// plant's foot tips within a few steps, where the old `count` plant walked on.
+/// before (K_P1 100, K_D1 10): the ankle commands what the sole cannot carry. The rolling foot
+/// (the default) rolls and slaps back hundreds of times, the tipping one ends the walk within a
+/// few steps, and only the old `count` plant, which holds the foot flat whatever the torque,
+/// sees none of it.
 #[test]
-fn without_the_sole_bound_the_foot_tips() {
+fn without_the_sole_bound_the_foot_rolls_or_tips() {
     let mut cfg = WalkerConfig::default();
     cfg.follow_theta1.kp = 100.0;
     cfg.follow_theta1.kd = 10.0;
     cfg.sole.heel = 0.8;
     cfg.sole.toe = 0.8;
-    let w = walk(&robot(0.1, None), cfg.clone(), 12.0, 4096.0);
+    let with = |contact| {
+        let mut vr = robot(0.1, None);
+        vr.feet.contact = contact;
+        walk(&vr, cfg.clone(), 12.0, 4096.0)
+    };
+    let w = with(FootContact::Rolling);
+    assert!(w.departures > 10 && w.slaps > 10 && w.roll_time > 0.05, "{w:?}");
+    let w = with(FootContact::Tip);
     assert!(
         matches!(
             w.outcome,
@@ -167,14 +197,14 @@ fn without_the_sole_bound_the_foot_tips() {
         ),
         "{w:?}"
     );
-    let mut vr = robot(0.1, None);
-    vr.feet.contact = ecc_hw::virtual_robot::plant::FootContact::Count;
-    let w = walk(&vr, cfg, 12.0, 4096.0);
+    assert!(w.t < 6.0, "{w:?}");
+    let w = with(FootContact::Count);
     assert!(w.t >= 12.0 - 1e-6 && w.outcome.is_none(), "{w:?}");
     assert!(
         w.margin < 0.0,
         "the count plant should see the ZMP leave the sole: {w:?}"
     );
+    assert_eq!(w.departures, 0);
 }
 
 /// Prints the matrix for a few walker settings (a measurement, not a check).
@@ -218,13 +248,16 @@ fn measure_feet_matrix() {
                 lim += u64::from(w.sole_limited);
                 println!(
                     "counts {counts} K_P1 {kp} K_D1 {kd} {name:<12} t {:6.2} steps {:3} margin {:+6.1} mm \
-                     |u_st| p99 {:.3} principal {:.2} limited {} {:?} {:?}",
+                     |u_st| p99 {:.3} principal {:.2} limited {} departed {} rolled {:.3} s slaps {} {:?} {:?}",
                     w.t,
                     w.steps,
                     w.margin * 1e3,
                     w.u_st_p99,
                     w.principal,
                     w.sole_limited,
+                    w.departures,
+                    w.roll_time,
+                    w.slaps,
                     w.outcome,
                     w.fault
                 );

@@ -21,10 +21,10 @@
 //! heel = 0.03            # ankle to heel, m
 //! toe = 0.06             # ankle to toe, m
 //! landing_tolerance = 0.05   # rad off flat at touch-down that counts as a bad landing
-//! contact = "tip"        # ZMP outside the sole: "tip" ends the walk as a fall (foot tipped);
-//!                       # "rolling" lets the foot roll about the edge until it slaps back flat
-//!                       # (or tips past tip_angle, a fall); "count" keeps the foot flat and only
-//!                       # counts (kinder than any foot)
+//! contact = "rolling"    # ZMP outside the sole: "rolling" lets the foot roll about the edge
+//!                       # until it slaps back flat (or tips past tip_angle, a fall); "tip" ends
+//!                       # the walk as a fall (foot tipped) at once; "count" keeps the foot flat
+//!                       # and only counts (kinder than any foot)
 //! tip_angle = 0.35       # "rolling": rotation off flat that counts as tipped over, rad, (0, 1.2]
 //!
 //! [initial]
@@ -188,7 +188,7 @@ impl Default for FeetConfig {
             heel: 0.03,
             toe: 0.06,
             landing_tolerance: 0.05,
-            contact: FootContact::Tip,
+            contact: FootContact::Rolling,
             tip_angle: 0.35,
         }
     }

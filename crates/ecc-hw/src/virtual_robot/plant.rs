@@ -248,13 +248,15 @@ pub enum FootContact {
     /// counted. Kinder than any real foot; an explicit option for comparisons.
     Count,
     /// It tips: the walk ends as a `foot tipped` fall at the instant an edge moment changes sign
-    /// (located inside the substep as a heel strike is). Never kinder than a real foot.
-    #[default]
+    /// (located inside the substep as a heel strike is). Never kinder than a real foot, and
+    /// harsher than most: a real foot may roll a little and slap back.
     Tip,
     /// It rolls about the edge ([`foot_roll`]): the plant integrates the rolling phase itself
     /// until the foot slaps back flat (the walk goes on), rotates past
     /// [`FootParams::tip_angle`] (`foot tipped`), or another fall; a heel strike while it rolls
-    /// ends the walk as `strike while rolling` (the toe-off impact is not modelled yet).
+    /// ends the walk as `strike while rolling` (the toe-off impact is not modelled yet). The
+    /// default: where a real foot would roll, this one rolls.
+    #[default]
     Rolling,
 }
 

@@ -18,7 +18,9 @@ the same from the log ``ecc-controller --log LOG`` writes, and what §4 is about
   metadata has it; (c) the hip torque as the compass model's u2.
 
 The sole and the torque limits are read from the log's metadata when it has them (keys ``heel``
-and ``toe`` in m, ``torque_max`` as ``[hip, ankle_a, ankle_b]`` in N m, in any metadata record).
+and ``toe`` in m — ``ecc-controller`` writes the virtual robot's feet as ``feet.heel``,
+``feet.toe`` and the walker's sole as ``sole.heel``, ``sole.toe``; the robot's feet win —
+``torque_max`` as ``[hip, ankle_a, ankle_b]`` in N m, in any metadata record).
 Without them the sole is the virtual robot's default (30 mm behind, 60 mm ahead of the ankle; the
 figure says so) unless ``--sole HEEL,TOE`` gives it, and no torque limit is drawn.
 
@@ -295,8 +297,9 @@ def read_log(path: Path, window: tuple[float, float] | None) -> dict:
 
 def sole_of(d: dict, given: tuple[float, float] | None) -> tuple[float, float, str]:
     """(heel, toe, where they come from)."""
-    meta_heel = meta_float(metadata_values(d["meta"], "heel", "feet.heel"))
-    meta_toe = meta_float(metadata_values(d["meta"], "toe", "feet.toe"))
+    # The machine's own feet first (the virtual robot's), else the sole the walker assumes.
+    meta_heel = meta_float(metadata_values(d["meta"], "heel", "feet.heel", "sole.heel"))
+    meta_toe = meta_float(metadata_values(d["meta"], "toe", "feet.toe", "sole.toe"))
     if given is not None:
         if meta_heel is not None and meta_toe is not None and (meta_heel, meta_toe) != given:
             print(f"note: --sole {given[0]},{given[1]} overrides the log's sole {meta_heel},{meta_toe}")

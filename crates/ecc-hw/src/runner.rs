@@ -83,6 +83,10 @@ pub struct TickRecord {
     pub distance: f64,
     /// What went wrong at this tick (all empty on a healthy tick).
     pub faults: TickFaults,
+    /// This tick's wake-up on `CLOCK_MONOTONIC`, ns ([`crate::rt::Tick::now_ns`]): the walker's
+    /// `t` advances by the differences of these (after the first tick's nominal period), so
+    /// `t + (m - mono_ns) * 1e-9` places any monotonic time `m` on the log's time base.
+    pub mono_ns: u64,
 }
 
 /// The faults of one tick, for the log's `/faults` channel.
@@ -471,6 +475,7 @@ pub fn run_with_link<A: Actuators>(
             skipped: tick.skipped,
             distance: walker.distance(),
             faults: tf,
+            mono_ns: tick.now_ns,
         });
 
         if let Some(f) = out.fault {

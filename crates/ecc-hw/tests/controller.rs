@@ -72,16 +72,76 @@ fn walks_the_virtual_robot_ten_steps_with_ten_percent_mismatch() {
 
     let stats = out.log.unwrap().unwrap();
     assert_eq!(stats.path, log);
+    // Issue 14, item 5: the robot's truth on /virtual_robot every 10 ms, the stance foot flat
+    // in it; the feet in the /walker scene — the controller's (`walker`, the walker's sole) and
+    // the robot's (`robot_truth`, its feet's sole) — from heel to toe through each ankle.
     let script = r#"
-import sys, json
+import sys, json, math
 from mcap.reader import make_reader
-counts, report = {}, None
+counts, report, truth, scenes, schemas = {}, None, [], {}, {}
 with open(sys.argv[1], "rb") as f:
-    for schema, channel, message in make_reader(f, validate_crcs=True).iter_messages():
+    reader = make_reader(f, validate_crcs=True)
+    meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+    for schema, channel, message in reader.iter_messages():
         counts[channel.topic] = counts.get(channel.topic, 0) + 1
+        schemas[channel.topic] = schema.name
         if channel.topic == "/loop_report":
             report = json.loads(message.data)
-print(json.dumps({"counts": counts, "report": report}))
+        elif channel.topic == "/virtual_robot":
+            truth.append(json.loads(message.data))
+        elif channel.topic == "/walker":
+            for e in json.loads(message.data)["entities"]:
+                scenes.setdefault(e["id"], e)
+params = meta["ecc.params"]
+phi = float(meta["ecc.model"]["phi"])
+sole = (float(params["sole.heel"]), float(params["sole.toe"]))
+feet = (float(params["feet.heel"]), float(params["feet.toe"]))
+assert params["feet.contact"] == "tip", params
+assert json.loads(params["torque_max"])[0] > 0, params
+assert schemas["/virtual_robot"] == "ecc.VirtualRobot", schemas
+every = float(params["truth_every"])
+assert every == 0.01, every
+span = truth[-1]["t_plant"] - truth[0]["t_plant"]
+expected = span / every + 1
+assert abs(len(truth) - expected) <= 0.03 * expected, (len(truth), expected)
+duration = float(params["duration"])
+assert abs(len(truth) - duration / every) <= 0.05 * duration / every, (len(truth), duration)
+gaps = sorted(b["t_plant"] - a["t_plant"] for a, b in zip(truth, truth[1:]))
+assert abs(gaps[len(gaps) // 2] - every) < 1.5e-3, gaps[len(gaps) // 2]
+# On the log's time base: within a few ms of the walker's clock, in order.
+ts = [m["t"] for m in truth]
+assert all(b > a for a, b in zip(ts, ts[1:]))
+assert 0 < ts[0] < 1.0 and duration - 0.1 < ts[-1] < duration + 0.1, (ts[0], ts[-1])
+for m in truth:
+    st = m["psi"][0 if m["stance"] == "A" else 1]
+    assert st == m["stance_psi"] and abs(st - phi) < 1e-12 and m["stance_flat"], m
+    assert m["pivot"] is None, m
+assert truth[-1]["steps"] >= 10, truth[-1]
+
+def dist(p, q):
+    return math.hypot(p["x"] - q["x"], p["z"] - q["z"])
+
+def check_foot(e, heel, toe, stance_psi=None):
+    lines = e["lines"]
+    assert len(lines) == 5, len(lines)
+    ankle = lines[0]["points"][0]
+    h, t = lines[2]["points"]
+    assert abs(dist(h, ankle) - heel) < 1e-9 and abs(dist(ankle, t) - toe) < 1e-9, (h, ankle, t)
+    assert abs(dist(h, t) - (heel + toe)) < 1e-9
+    if stance_psi is not None:
+        psi = math.atan2(-(t["z"] - h["z"]), t["x"] - h["x"])
+        assert abs(psi - stance_psi) < 1e-9, (psi, stance_psi)
+    swing_ankle = lines[1]["points"][0]
+    sh, stoe = lines[3]["points"]
+    assert abs(dist(sh, swing_ankle) - heel) < 1e-9 and abs(dist(swing_ankle, stoe) - toe) < 1e-9
+    g0, g1 = lines[4]["points"]
+    assert abs(dist(g0, g1) - (heel + toe)) < 1e-9
+
+check_foot(scenes["walker"], *sole, stance_psi=phi)
+check_foot(scenes["robot_truth"], *feet, stance_psi=phi)
+print(json.dumps({"counts": counts, "report": report, "truth": len(truth), "expected": expected,
+                  "dropped": truth[-1]["dropped"], "seq_last": truth[-1]["seq"],
+                  "entities": sorted(scenes)}))
 "#;
     let py = std::process::Command::new("python3")
         .arg("-c")
@@ -93,6 +153,15 @@ print(json.dumps({"counts": counts, "report": report}))
     let v: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
     assert_eq!(v["counts"]["/joint_state"].as_u64().unwrap(), stats.samples);
     assert!(v["counts"]["/walker"].as_u64().unwrap() > 0);
+    eprintln!(
+        "/virtual_robot: {} samples (expected {:.0}), dropped {}; /walker: {} messages, entities {}",
+        v["truth"],
+        v["expected"].as_f64().unwrap(),
+        v["dropped"],
+        v["counts"]["/walker"],
+        v["entities"]
+    );
+    assert_eq!(v["counts"]["/virtual_robot"], v["truth"]);
     assert_eq!(v["report"]["steps"].as_u64().unwrap(), r.steps as u64);
     assert!(v["report"]["period"]["p99_us"].as_f64().unwrap() > 0.0);
     std::fs::remove_dir_all(&dir).ok();

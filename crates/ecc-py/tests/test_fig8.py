@@ -124,8 +124,9 @@ def test_fig8_from_a_controller_log(controller_log: Path, tmp_path: Path) -> Non
     assert got["t0"] == pytest.approx(ref["t"][0], abs=1e-3) and got["t1"] == pytest.approx(ref["t"][-1], abs=1e-3)
     assert got["zmp_min"] == pytest.approx(np.nanmin(ref["zmp"]) * 1e3, abs=0.051)
     assert got["zmp_max"] == pytest.approx(np.nanmax(ref["zmp"]) * 1e3, abs=0.051)
-    # The controller's log carries no sole: the virtual robot's default, said so.
-    assert (got["heel"], got["toe"]) == (30, 60) and "not in the log" in p.stdout
+    # The controller's log carries the virtual robot's sole (its defaults) and the torque limits.
+    assert (got["heel"], got["toe"]) == (30, 60) and "(log)" in p.stdout and "not in the log" not in p.stdout
+    assert "torque limits from the log" in p.stdout
     z = ref["zmp"]
     assert got["outside"] == int(np.count_nonzero(~((z >= -0.03) & (z <= 0.06))))
 

@@ -448,6 +448,7 @@ fn incremental_logging_with_plain_values_and_extra_channels() {
             stance_foot: [0.0, 0.0],
             mode: 1,
             step: 0,
+            feet: None,
         };
         log.log_sample(&s).unwrap();
         log.log_json(

@@ -7,10 +7,10 @@ use ecc_sim::log::LogMeta;
 
 use crate::driver::dynamixel::DynamixelActuators;
 use crate::driver::mit::MitActuators;
-use crate::hwlog::LogThread;
+use crate::hwlog::{LogScene, LogThread, TruthTap};
 use crate::runner::run_with_link;
 use crate::transport::slcan::SlcanBus;
-use crate::virtual_robot::VirtualRobot;
+use crate::virtual_robot::{VirtualRobot, VirtualRobotConfig, TRUTH_EVERY};
 
 use super::config::{BusPlan, Plan, VirtualDrivers};
 use super::error::SetupError;
@@ -36,19 +36,46 @@ pub(super) fn run(
         duration,
     } = plan;
     let w = &walker_config;
-    let meta = |bus: &str| {
-        LogMeta::new("fig8", "VIM model following of ECC with ZMP (Eqs. 16-25, 29-30)")
+    // The walker's sole and torque limits; on the virtual robot its feet too.
+    let meta = |bus: &str, robot: Option<&VirtualRobotConfig>| {
+        let t = w.safety.torque_max;
+        let meta = LogMeta::new("fig8", "VIM model following of ECC with ZMP (Eqs. 16-25, 29-30)")
             .with_param("bus", bus)
             .with_param("lambda", w.lambda)
             .with_param("u_plus", w.u_plus)
             .with_param("u_minus", w.u_minus)
             .with_param("psi", w.psi)
             .with_param("duration", duration)
+            .with_param("sole.heel", w.sole.heel)
+            .with_param("sole.toe", w.sole.toe)
+            .with_param("sole.margin", w.sole.margin)
+            .with_param("torque_max", format!("[{}, {}, {}]", t[0], t[1], t[2]));
+        match robot {
+            Some(r) => meta
+                .with_param("feet.heel", r.feet.heel)
+                .with_param("feet.toe", r.feet.toe)
+                .with_param(
+                    "feet.contact",
+                    serde_json::to_value(r.feet.contact)
+                        .ok()
+                        .and_then(|v| v.as_str().map(str::to_owned))
+                        .unwrap_or_default(),
+                )
+                .with_param("truth_every", TRUTH_EVERY),
+            None => meta,
+        }
     };
-    let mut drive = |act: Driver, bus: String| -> Result<Outcome, SetupError> {
-        let meta = meta(&bus);
+    let mut drive = |act: Driver,
+                     bus: String,
+                     truth: Option<(&VirtualRobotConfig, TruthTap)>|
+     -> Result<Outcome, SetupError> {
+        let meta = meta(&bus, truth.as_ref().map(|(r, _)| *r));
+        let scene = LogScene {
+            sole: w.sole,
+            truth: truth.map(|(_, tap)| tap),
+        };
         let log = match &log {
-            Some(path) => Some(LogThread::spawn(path, meta, model)?),
+            Some(path) => Some(LogThread::spawn_with(path, meta, model, scene)?),
             None => None,
         };
         let mut send = |r: &_| {
@@ -96,7 +123,19 @@ pub(super) fn run(
 
     match bus {
         BusPlan::Virtual { robot, drivers } => {
-            let robot = VirtualRobot::spawn(*robot)?;
+            let mut robot = VirtualRobot::spawn(*robot)?;
+            let cfg = robot.config().clone();
+            // The truth tap only when there is a log to write it.
+            let tap = if log.is_some() {
+                robot.take_truth_tap().map(|rx| TruthTap {
+                    rx,
+                    heel: cfg.feet.heel,
+                    toe: cfg.feet.toe,
+                })
+            } else {
+                None
+            };
+            let truth = tap.map(|t| (&cfg, t));
             let robot_rt_warning = robot.realtime().err();
             if let Some(w) = &robot_rt_warning {
                 eprintln!("ecc-controller: warning: virtual robot: {w}");
@@ -108,9 +147,9 @@ pub(super) fn run(
                     bitrate,
                     mit,
                 } => open_slcan(&path, serial_baud, bitrate, mit)
-                    .and_then(|a| drive(a, format!("virtual robot (SLCAN + MIT motors) on {path}"))),
+                    .and_then(|a| drive(a, format!("virtual robot (SLCAN + MIT motors) on {path}"), truth)),
                 VirtualDrivers::Dynamixel { baud, servos } => open_dynamixel(&path, baud, servos)
-                    .and_then(|a| drive(a, format!("virtual robot (DYNAMIXEL) on {path}"))),
+                    .and_then(|a| drive(a, format!("virtual robot (DYNAMIXEL) on {path}"), truth)),
             };
             // The robot stops (and its threads join) whether or not the run could start.
             let truth = robot.stop();
@@ -126,15 +165,15 @@ pub(super) fn run(
             mit,
         } => {
             let act = open_slcan(&port, serial_baud, bitrate, mit)?;
-            drive(act, format!("SLCAN on {port}"))
+            drive(act, format!("SLCAN on {port}"), None)
         }
         BusPlan::Dynamixel { port, baud, servos } => {
             let act = open_dynamixel(&port, baud, servos)?;
-            drive(act, format!("DYNAMIXEL on {port} at {baud} baud"))
+            drive(act, format!("DYNAMIXEL on {port} at {baud} baud"), None)
         }
         BusPlan::Socketcan { interface, mit } => {
             let act = open_socketcan(&interface, mit)?;
-            drive(act, format!("SocketCAN on {interface}"))
+            drive(act, format!("SocketCAN on {interface}"), None)
         }
     }
 }

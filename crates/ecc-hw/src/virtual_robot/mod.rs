@@ -29,6 +29,7 @@
 //! | [`error`] | [`ConfigError`], the one error every section's check returns (a leaf: no module imports its container) |
 //! | [`faults`] | seeded fault injection (`[faults]`): dropped, corrupt, late replies, motor errors, stuck or jumping encoders, silent motors, a bus disconnect |
 //! | [`truth`] | [`Truth`], the ground-truth snapshot |
+//! | [`tap`] | the truth tap: [`FootSample`]s of the feet every 10 ms of plant time for the controller's log, through a bounded channel |
 //! | `runtime` | [`VirtualRobot::spawn`], the threads and the pty |
 //!
 //! # Behaviour a controller sees
@@ -77,6 +78,7 @@ pub mod motor;
 pub mod outbox;
 pub mod plant;
 mod runtime;
+pub mod tap;
 pub mod truth;
 
 pub use config::{ConfigError, VirtualBus, VirtualRobotConfig};
@@ -86,4 +88,5 @@ pub use faults::{Action, FaultInjector, FaultStats, FaultsConfig, Wire};
 pub use outbox::OutboxStats;
 pub use plant::{HeldTorques, JointLaw, Plant, PlantStats};
 pub use runtime::{VirtualRobot, VirtualRobotHandle};
+pub use tap::{FootSample, TAP_CAPACITY, TRUTH_EVERY};
 pub use truth::{IoCounters, Truth};

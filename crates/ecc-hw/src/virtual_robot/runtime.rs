@@ -25,6 +25,7 @@ use std::os::fd::{AsFd, AsRawFd, RawFd};
 use std::os::unix::fs::OpenOptionsExt;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::Receiver;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::thread::{self, JoinHandle};
 use std::time::{Duration, Instant};
@@ -43,6 +44,7 @@ use super::error::ConfigError;
 pub use super::error::VirtualRobotError;
 use super::outbox::{Due, Outbox};
 use super::plant::Plant;
+use super::tap::{FootSample, TapClock, TapSender};
 use super::truth::{IoCounters, Truth};
 
 /// How long a thread waits before looking at the stop flag again, ms.
@@ -121,7 +123,11 @@ struct Shared {
     queued: Condvar,
     stop: AtomicBool,
     start: Instant,
+    /// `CLOCK_MONOTONIC` at `start`, ns ([`crate::rt::now_ns`]).
+    start_ns: u64,
     io: AtomicIo,
+    /// The truth tap's sending end ([`super::tap`]).
+    tap: TapSender,
     /// Every descriptor of the pty master (the handle's and the two threads'), for
     /// [`Shared::unplug`].
     masters: [RawFd; 3],
@@ -218,6 +224,7 @@ impl VirtualRobot {
             .open(pty.path())
             .map_err(io_err("opening the pty slave"))?;
 
+        let (tap, truth_rx) = TapSender::new();
         let shared = Arc::new(Shared {
             core: Mutex::new(Core {
                 rt: RealTimePlant::new(plant),
@@ -228,7 +235,9 @@ impl VirtualRobot {
             queued: Condvar::new(),
             stop: AtomicBool::new(false),
             start: Instant::now(),
+            start_ns: crate::rt::now_ns(),
             io: AtomicIo::default(),
+            tap,
             masters: [pty.master().as_raw_fd(), reader.as_raw_fd(), writer.as_raw_fd()],
         });
         let mut handle = VirtualRobotHandle {
@@ -238,6 +247,7 @@ impl VirtualRobot {
             pty: Some(pty),
             config: cfg,
             rt: Ok(None),
+            truth_rx: Some(truth_rx),
         };
         // On an error the handle's Drop stops and joins the threads already started.
         let s = Arc::clone(&shared);
@@ -262,6 +272,8 @@ pub struct VirtualRobotHandle {
     config: VirtualRobotConfig,
     /// The threads' SCHED_FIFO priority, or why it was refused.
     rt: Result<Option<i32>, String>,
+    /// The truth tap's receiver until [`Self::take_truth_tap`].
+    truth_rx: Option<Receiver<FootSample>>,
 }
 
 impl std::fmt::Debug for Shared {
@@ -332,6 +344,21 @@ impl VirtualRobotHandle {
             dxl.amend(&mut truth);
         }
         truth
+    }
+
+    /// The truth tap ([`super::tap`]): a [`FootSample`] every
+    /// [`super::tap::TRUTH_EVERY`] of plant time from now on, in a bounded channel the robot
+    /// never waits for. The first call turns the tap on and returns its receiver; later calls
+    /// return `None`.
+    pub fn take_truth_tap(&mut self) -> Option<Receiver<FootSample>> {
+        let rx = self.truth_rx.take()?;
+        self.shared.tap.turn_on();
+        Some(rx)
+    }
+
+    /// The truth tap's `(sent, dropped)` samples so far.
+    pub fn truth_tap_stats(&self) -> (u64, u64) {
+        self.shared.tap.stats()
     }
 
     /// Whether all threads are still running (false after [`Self::stop`], or if one ended).
@@ -484,12 +511,13 @@ fn write_line(shared: &Shared, master: &File, flusher: &File, line: &[u8]) {
 
 fn plant_loop(shared: &Shared) {
     let mut deadline = Instant::now();
+    let mut tap_clock = TapClock::default();
     while !shared.stopping() {
-        let unplug = {
+        let (unplug, sample) = {
             let mut core = shared.lock();
             let now = shared.now();
             let Core { rt, device, dxl } = &mut *core;
-            match dxl {
+            let unplug = match dxl {
                 Some(dxl) => {
                     dxl.tick(now, rt);
                     dxl.disconnect_due(rt)
@@ -498,8 +526,20 @@ fn plant_loop(shared: &Shared) {
                     device.tick(now, rt);
                     device.disconnect_due(rt)
                 }
-            }
+            };
+            // The truth tap, sampled under the lock (a copy of a few numbers), sent after it.
+            let plant = rt.plant();
+            let sample = (shared.tap.is_on() && plant.is_released() && tap_clock.due(plant.t())).then(|| {
+                // The monotonic time of this plant state: its wall time since spawn is the
+                // release's plus the plant time.
+                let wall = (rt.epoch() + plant.t()).max(0.0);
+                FootSample::capture(plant, shared.start_ns + (wall * 1e9).round() as u64)
+            });
+            (unplug, sample)
         };
+        if let Some(s) = sample {
+            shared.tap.send(s);
+        }
         if unplug {
             shared.unplug();
         }

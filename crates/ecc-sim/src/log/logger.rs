@@ -102,6 +102,24 @@ pub struct SampleRecord {
     pub mode: u8,
     /// Heel strikes before this sample.
     pub step: u32,
+    /// The feet, drawn in the `/walker` scene when given (`None`: point feet, as ecc-sim's
+    /// compass; the scene is then what it always was).
+    pub feet: Option<Feet>,
+}
+
+/// The pose of two feet with soles, for the `/walker` scene: each foot is drawn from heel to toe
+/// through its ankle, along `(cos psi, -sin psi)` toward the toe ([`super::foot_direction`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Feet {
+    /// Absolute angles `[stance, swing]`, rad (a foot flat on the ground: `phi`).
+    pub psi: [f64; 2],
+    /// Sole behind the ankle, m.
+    pub heel: f64,
+    /// Sole ahead of the ankle, m.
+    pub toe: f64,
+    /// While the stance foot rolls: the edge it pivots about, m from the ankle along the sole
+    /// (`toe`, or `-heel`); the sole's extent on the ground is drawn from that edge.
+    pub pivot: Option<f64>,
 }
 
 impl SampleRecord {
@@ -123,6 +141,7 @@ impl SampleRecord {
             stance_foot: *ts.stance_foot.get(i)?,
             mode: *ts.mode.get(i)?,
             step: *ts.step.get(i)?,
+            feet: None,
         })
     }
 }
@@ -449,6 +468,35 @@ impl<W: Write + Seek> McapLogger<W> {
             for tf in figure::transforms(&model, s, stamp) {
                 self.emit(Topic::Tf, ns, &tf)?;
             }
+        }
+        Ok(())
+    }
+
+    /// Draws `s` once more on `/walker` as the single entity `id` (no ground, no `/tf`) in
+    /// `style`'s colours, stamped at `s.t`: a second figure beside the walker's, e.g. a robot's
+    /// ground truth (`robot_truth`). Not counted as a sample; nothing without a model.
+    ///
+    /// # Errors
+    /// [`LogError::Mcap`] when the writer fails.
+    pub fn log_figure(
+        &mut self,
+        s: &SampleRecord,
+        id: &str,
+        style: figure::FigureStyle,
+    ) -> Result<(), LogError> {
+        let Some(model) = self.model else {
+            return Ok(());
+        };
+        let ns = self.stamp(s.t);
+        if let Some(chan) = self.chans[Topic::Walker.index()].as_mut() {
+            self.buf.clear();
+            figure::write_figure(&mut self.buf, &model, s, FgTime::from_nanos(ns), id, style).map_err(
+                |source| LogError::Json {
+                    topic: Topic::Walker.name().to_owned(),
+                    source,
+                },
+            )?;
+            Self::write_buf(&mut self.w, chan, ns, &self.buf)?;
         }
         Ok(())
     }

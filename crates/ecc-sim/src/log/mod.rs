@@ -14,7 +14,7 @@
 //! | `/events` | `ecc.StepEvent`: `t`, `kind`, `surface`, `step`, `pre`, `post`, `energy_change`, `impulse[2]` | each event |
 //! | `/steps` | `ecc.StepSummary`: every [`crate::StepSummary`] field, stamped at the step's end | each step |
 //! | `/outcome` | `ecc.Outcome`: `t`, `kind`, `walking`, `steps`, `reason`, `description` | once, at the end |
-//! | `/walker` | `foxglove.SceneUpdate`: legs, hip and leg masses, ZMP, ground (tilted by `phi`) | every `scene_every`-th sample |
+//! | `/walker` | `foxglove.SceneUpdate`: entity `walker` (legs, hip and leg masses, ZMP; with [`SampleRecord::feet`] also each foot from heel to toe rotated by its angle and the stance sole's extent on the ground), entity `ground` (tilted by `phi`); a second figure (e.g. `robot_truth`, muted) through [`McapLogger::log_figure`] | every `scene_every`-th sample |
 //! | `/tf` | `foxglove.FrameTransform`: `world → stance_foot → hip` | with `/walker` |
 //!
 //! All channels are JSON (`message_encoding = "json"`, schema encoding `jsonschema`); a
@@ -48,8 +48,8 @@ mod observer;
 pub mod schema;
 
 pub use error::LogError;
-pub use figure::{HIP_FRAME, STANCE_FOOT_FRAME, WORLD_FRAME};
+pub use figure::{foot_direction, FigureStyle, HIP_FRAME, STANCE_FOOT_FRAME, WORLD_FRAME};
 pub use file::{write_log, write_result, write_result_with};
-pub use logger::{LogMeta, LogOptions, McapLogger, SampleRecord};
+pub use logger::{Feet, LogMeta, LogOptions, McapLogger, SampleRecord};
 pub use observer::LogObserver;
 pub use schema::Topic;

@@ -23,6 +23,7 @@ impl From<&Sample> for SampleRecord {
             stance_foot: s.stance_foot,
             mode: s.mode,
             step: s.step,
+            feet: None,
         }
     }
 }

@@ -96,7 +96,7 @@ params = meta["ecc.params"]
 phi = float(meta["ecc.model"]["phi"])
 sole = (float(params["sole.heel"]), float(params["sole.toe"]))
 feet = (float(params["feet.heel"]), float(params["feet.toe"]))
-assert params["feet.contact"] == "tip", params
+assert params["feet.contact"] == "rolling", params
 assert json.loads(params["torque_max"])[0] > 0, params
 assert schemas["/virtual_robot"] == "ecc.VirtualRobot", schemas
 every = float(params["truth_every"])
@@ -164,6 +164,83 @@ print(json.dumps({"counts": counts, "report": report, "truth": len(truth), "expe
     assert_eq!(v["counts"]["/virtual_robot"], v["truth"]);
     assert_eq!(v["report"]["steps"].as_u64().unwrap(), r.steps as u64);
     assert!(v["report"]["period"]["p99_us"].as_f64().unwrap() > 0.0);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Issue 14, items 1 and 5: a rolling foot, seen in the log. The robot's feet are a third of
+/// the size the walker's sole bound believes (10 mm behind and 20 mm ahead of the ankle against
+/// 30/60 mm), so the walker commands ankle torques the real sole cannot carry: the robot's
+/// stance foot rolls about its heel or toe and slaps back (and, a few steps later, the walker
+/// falls backward: a sole bound larger than the foot is no bound), and `/virtual_robot` and the
+/// `robot_truth` figure show it turned about that edge while the controller's own figure keeps
+/// it flat.
+#[test]
+fn a_rolling_foot_is_in_the_log() {
+    let _one_at_a_time = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = std::env::temp_dir().join(format!("ecc-controller-roll-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let log = dir.join("roll.mcap");
+    let mut cfg: AppConfig = toml::from_str(
+        "duration = 6.0\n[virtual_robot.feet]\nheel = 0.01\ntoe = 0.02",
+    )
+    .unwrap();
+    cfg.log = Some(log.clone());
+    let out = execute(&cfg, Arc::new(AtomicBool::new(false))).unwrap();
+    let truth = out.truth.unwrap();
+    eprintln!("{truth}");
+    let p = &truth.plant;
+    assert!(p.departures > 0 && p.slaps > 0 && p.roll_time > 0.0, "{truth}");
+    assert!(p.max_roll_angle > 0.0 && p.max_roll_angle < 0.35, "{truth}");
+    let script = r#"
+import sys, json, math
+from mcap.reader import make_reader
+rolled, scenes = [], []
+with open(sys.argv[1], "rb") as f:
+    reader = make_reader(f, validate_crcs=True)
+    meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+    for schema, channel, message in reader.iter_messages(topics=["/virtual_robot", "/walker"]):
+        m = json.loads(message.data)
+        if channel.topic == "/virtual_robot" and not m["stance_flat"]:
+            rolled.append(m)
+        elif channel.topic == "/walker":
+            scenes.append(m)
+params = meta["ecc.params"]
+phi = float(meta["ecc.model"]["phi"])
+heel, toe = float(params["feet.heel"]), float(params["feet.toe"])
+assert rolled, "no sample of /virtual_robot shows the foot rolling"
+for m in rolled:
+    beta = m["stance_psi"] - phi
+    # On the toe the heel rises (beta > 0), on the heel the toe does (beta < 0).
+    assert m["pivot"] in (toe, -heel), m
+    assert (beta > 0) == (m["pivot"] > 0) and beta != 0, m
+turned = 0
+for sc in scenes:
+    for e in sc["entities"]:
+        if e["id"] != "robot_truth":
+            continue
+        h, t = e["lines"][2]["points"]
+        psi = math.atan2(-(t["z"] - h["z"]), t["x"] - h["x"])
+        if abs(psi - phi) > 1e-6:
+            turned += 1
+            # The sole's footprint ends at the pivot edge, which the foot's own line touches.
+            g0, g1 = e["lines"][4]["points"]
+            edge = t if abs(math.hypot(g1["x"] - t["x"], g1["z"] - t["z"])) < 1e-9 else h
+            assert min(math.hypot(g["x"] - edge["x"], g["z"] - edge["z"]) for g in (g0, g1)) < 1e-9, e
+    for e in sc["entities"]:
+        if e["id"] == "walker":
+            h, t = e["lines"][2]["points"]
+            assert abs(math.atan2(-(t["z"] - h["z"]), t["x"] - h["x"]) - phi) < 1e-9
+assert turned > 0, "no robot_truth figure shows the foot turned"
+print(json.dumps({"rolled": len(rolled), "turned": turned}))
+"#;
+    let py = std::process::Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(py.status.success(), "{}", String::from_utf8_lossy(&py.stderr));
+    eprintln!("{}", String::from_utf8_lossy(&py.stdout));
     std::fs::remove_dir_all(&dir).ok();
 }
 

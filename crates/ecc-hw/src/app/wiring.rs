@@ -136,6 +136,17 @@ pub(super) fn run(
                 None
             };
             let truth = tap.map(|t| (&cfg, t));
+            // A sole bound larger than the foot it stands for is no bound: the foot rolls.
+            if w.sole.heel > cfg.feet.heel || w.sole.toe > cfg.feet.toe {
+                eprintln!(
+                    "ecc-controller: warning: the walker's sole ({} mm behind, {} mm ahead of the ankle) is larger \
+                     than the virtual robot's feet ({} / {} mm): its stance foot will roll",
+                    w.sole.heel * 1e3,
+                    w.sole.toe * 1e3,
+                    cfg.feet.heel * 1e3,
+                    cfg.feet.toe * 1e3
+                );
+            }
             let robot_rt_warning = robot.realtime().err();
             if let Some(w) = &robot_rt_warning {
                 eprintln!("ecc-controller: warning: virtual robot: {w}");

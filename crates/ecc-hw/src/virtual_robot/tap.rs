@@ -64,7 +64,16 @@ impl FootSample {
         let stance = plant.stance();
         let (psi, _) = plant.foot_angles();
         let phi = plant.model().params().phi;
-        let foot = plant.hybrid().stance_foot();
+        // The ankle: where the flat foot stands, or, while the foot rolls about the edge `c` of
+        // its sole (the ZMP then), `P - c d(psi)` from the pivot `P = foot + c d(phi)`, with
+        // `d(a) = (cos a, -sin a)` along the sole toward the toe.
+        let mut foot = plant.hybrid().stance_foot();
+        let rolling = plant.rolling().is_some();
+        if let (true, Some(c)) = (rolling, plant.zmp()) {
+            let psi_st = psi[leg_index(stance)];
+            let d = |a: f64| Vector2::new(a.cos(), -a.sin());
+            foot += c * (d(phi) - d(psi_st));
+        }
         let hip = plant
             .model()
             .kinematics(&Vector2::new(x.theta[0], x.theta[1]))
@@ -84,7 +93,7 @@ impl FootSample {
             dropped: 0,
         };
         Self {
-            stance_flat: (s.stance_psi() - phi).abs() <= FLAT_TOLERANCE,
+            stance_flat: !rolling && (s.stance_psi() - phi).abs() <= FLAT_TOLERANCE,
             ..s
         }
     }

@@ -111,6 +111,20 @@ impl fmt::Display for StateError {
 #[cfg(feature = "std")]
 impl std::error::Error for StateError {}
 
+impl StateError {
+    /// `Ok` when every entry of `values` is finite, else the first one that is not, named by
+    /// `names` (the state types' `check_finite`).
+    ///
+    /// # Errors
+    /// The first non-finite entry.
+    pub fn check(names: &[&'static str], values: &[f64]) -> Result<(), StateError> {
+        match names.iter().zip(values).find(|(_, v)| !v.is_finite()) {
+            Some((field, _)) => Err(StateError { field }),
+            None => Ok(()),
+        }
+    }
+}
+
 /// Checks a scalar parameter against `[lo, hi]`; the building block of every validating
 /// constructor (also used by the simulator and the hardware layer for their own settings).
 ///

@@ -47,13 +47,7 @@ impl CompassState {
     /// The first non-finite entry.
     pub fn check_finite(&self) -> Result<(), StateError> {
         const NAMES: [&str; 4] = ["theta1", "theta2", "dtheta1", "dtheta2"];
-        let v = self.to_vector();
-        for (i, name) in NAMES.iter().enumerate() {
-            if !v[i].is_finite() {
-                return Err(StateError { field: name });
-            }
-        }
-        Ok(())
+        StateError::check(&NAMES, self.to_vector().as_slice())
     }
 
     /// Whether every entry is finite.

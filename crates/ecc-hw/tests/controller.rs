@@ -180,10 +180,8 @@ fn a_rolling_foot_is_in_the_log() {
     let dir = std::env::temp_dir().join(format!("ecc-controller-roll-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let log = dir.join("roll.mcap");
-    let mut cfg: AppConfig = toml::from_str(
-        "duration = 6.0\n[virtual_robot.feet]\nheel = 0.01\ntoe = 0.02",
-    )
-    .unwrap();
+    let mut cfg: AppConfig =
+        toml::from_str("duration = 6.0\n[virtual_robot.feet]\nheel = 0.01\ntoe = 0.02").unwrap();
     cfg.log = Some(log.clone());
     let out = execute(&cfg, Arc::new(AtomicBool::new(false))).unwrap();
     let truth = out.truth.unwrap();

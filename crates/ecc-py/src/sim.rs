@@ -666,7 +666,9 @@ pub fn native_simulate_times(
 /// Why a run ended: `kind` is `"walking"` (reached the duration or the step limit, still
 /// walking), `"fell"` or `"error"` (the run could not continue); `reason` the machine-readable
 /// reason (`"hip_too_low"`, `"backward"`, `"stance_foot_lift_off"`, `"slip"`,
-/// `"no_lift_off_at_impact"`, `"too_many_events"`, `"non_finite_state"`), `None` when walking.
+/// `"no_lift_off_at_impact"`; `"foot_tipped"` and `"strike_while_rolling"` only for a plant with
+/// feet, such as ecc-hw's virtual robot; `"too_many_events"`, `"non_finite_state"`), `None` when
+/// walking.
 #[pyclass(name = "Outcome", module = "ecc", frozen, eq)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PyOutcome {

@@ -217,13 +217,7 @@ impl RollState {
     /// The first non-finite entry.
     pub fn check_finite(&self) -> Result<(), StateError> {
         const NAMES: [&str; 6] = ["psi", "theta1", "theta2", "dpsi", "dtheta1", "dtheta2"];
-        let v = self.to_vector();
-        for (i, name) in NAMES.iter().enumerate() {
-            if !v[i].is_finite() {
-                return Err(StateError { field: name });
-            }
-        }
-        Ok(())
+        StateError::check(&NAMES, self.to_vector().as_slice())
     }
 
     /// Whether every entry is finite.

@@ -1273,37 +1273,45 @@ mod tests {
         assert!(found >= 2, "too few of the torques tipped the foot ({found})");
     }
 
-    /// With `tip`, the plant watches the edges but its flat path is that of `count`, bit for
-    /// bit, as long as the ZMP stays on the sole: the surfaces are compared, never fed back.
+    /// With `tip` and with `rolling`, the plant watches the edges but its flat path is that of
+    /// `count`, bit for bit, as long as the ZMP stays on the sole: the surfaces are compared,
+    /// never fed back.
     #[test]
     fn watching_the_edges_changes_nothing_while_the_foot_is_flat() {
-        let mut plants = [FootContact::Count, FootContact::Tip].map(|contact| {
-            let mut c = cfg(0.0);
-            c.feet.contact = contact;
-            let mut p = Plant::new(&c).unwrap();
-            p.release();
-            p
-        });
-        for k in 0..3000 {
-            // Small torques that keep the ZMP inside: a gentle hip swing, a stance ankle push.
-            let tau = [0.3 * (k as f64 * 0.01).sin(), 0.2, -0.1];
-            for p in &mut plants {
-                p.set_torques(tau);
-                p.advance_to((k + 1) as f64 * 1e-3);
+        for watching in [FootContact::Tip, FootContact::Rolling] {
+            let mut plants = [FootContact::Count, watching].map(|contact| {
+                let mut c = cfg(0.0);
+                c.feet.contact = contact;
+                let mut p = Plant::new(&c).unwrap();
+                p.release();
+                p
+            });
+            for k in 0..3000 {
+                // Small torques that keep the ZMP inside: a gentle hip swing, a stance ankle push.
+                let tau = [0.3 * (k as f64 * 0.01).sin(), 0.2, -0.1];
+                for p in &mut plants {
+                    p.set_torques(tau);
+                    p.advance_to((k + 1) as f64 * 1e-3);
+                }
+                let [a, b] = &plants;
+                assert_eq!(
+                    a.hybrid().point().x,
+                    b.hybrid().point().x,
+                    "{watching:?} at {k} ms"
+                );
+                assert_eq!(a.foot_angles(), b.foot_angles());
+                assert_eq!(a.energy(), b.energy());
+                if a.outcome().is_some() {
+                    break;
+                }
             }
-            let [a, b] = &plants;
-            assert_eq!(a.hybrid().point().x, b.hybrid().point().x, "at {k} ms");
-            assert_eq!(a.foot_angles(), b.foot_angles());
-            if a.outcome().is_some() {
-                break;
-            }
+            assert_eq!(plants[0].stats().zmp_violations, 0);
+            assert_eq!(plants[1].stats().departures, 0);
+            assert!(
+                plants[0].steps() >= 1,
+                "the test should walk through a heel strike"
+            );
         }
-        assert_eq!(plants[0].stats().zmp_violations, 0);
-        assert_eq!(plants[1].stats().departures, 0);
-        assert!(
-            plants[0].steps() >= 1,
-            "the test should walk through a heel strike"
-        );
     }
 
     fn rolling_cfg() -> PlantConfig {
@@ -1513,34 +1521,6 @@ mod tests {
             assert!((p.stats().max_roll_angle - tip).abs() < 1e-9);
             assert_eq!(p.t(), t);
         }
-    }
-
-    /// With `rolling` too, the flat path is `count`'s bit for bit while the ZMP stays on the sole.
-    #[test]
-    fn rolling_changes_nothing_while_the_foot_is_flat() {
-        let mut plants = [FootContact::Count, FootContact::Rolling].map(|contact| {
-            let mut c = cfg(0.0);
-            c.feet.contact = contact;
-            let mut p = Plant::new(&c).unwrap();
-            p.release();
-            p
-        });
-        for k in 0..3000 {
-            let tau = [0.3 * (k as f64 * 0.01).sin(), 0.2, -0.1];
-            for p in &mut plants {
-                p.set_torques(tau);
-                p.advance_to((k + 1) as f64 * 1e-3);
-            }
-            let [a, b] = &plants;
-            assert_eq!(a.hybrid().point().x, b.hybrid().point().x, "at {k} ms");
-            assert_eq!(a.foot_angles(), b.foot_angles());
-            assert_eq!(a.energy(), b.energy());
-            if a.outcome().is_some() {
-                break;
-            }
-        }
-        assert_eq!(plants[1].stats().departures, 0);
-        assert!(plants[0].steps() >= 1);
     }
 
     /// A swing foot that lands while the stance foot rolls on its toe ends the walk as

@@ -1596,4 +1596,54 @@ mod tests {
         );
         assert!((8.0..32.0).contains(&(e1 / e2)), "{e1:e} {e2:e}");
     }
+
+    /// The flat path with `contact = "count"` is the plant of before the rolling foot, bit for
+    /// bit: FNV-1a over every substep's state, foot angles, ZMP and counters, for a walk with
+    /// excursions, a heel strike and a fall, recorded on the commit before the change (3d3970f).
+    #[test]
+    fn count_is_the_plant_of_before_bit_for_bit() {
+        let mut c = cfg(0.0);
+        c.feet = FootParams {
+            inertia: 5e-4,
+            contact: FootContact::Count,
+            ..c.feet
+        };
+        c.h = 5e-4;
+        let mut p = Plant::new(&c).unwrap();
+        p.release();
+        let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut eat = |v: f64| {
+            for b in v.to_bits().to_le_bytes() {
+                hash ^= u64::from(b);
+                hash = hash.wrapping_mul(0x0100_0000_01b3);
+            }
+        };
+        for k in 0..3000 {
+            // A walk's torques, and excursions: 3 N·m on the stance ankle now and then.
+            let mut tau = [0.3 * (k as f64 * 0.01).sin(), 0.2, -0.1];
+            if k % 700 > 690 {
+                tau[ANKLE_A] = 3.0;
+                tau[ANKLE_B] = -3.0;
+            }
+            p.set_torques(tau);
+            p.advance_to((k + 1) as f64 * 1e-3);
+            for v in p.hybrid().point().x.iter() {
+                eat(*v);
+            }
+            let (psi, dpsi) = p.foot_angles();
+            for v in psi.iter().chain(dpsi.iter()) {
+                eat(*v);
+            }
+            let s = p.stats();
+            eat(s.zmp_violations as f64);
+            eat(s.zmp_excursions as f64);
+            eat(s.landings as f64);
+            eat(p.zmp().unwrap_or(f64::NAN));
+            if p.outcome().is_some() {
+                break;
+            }
+        }
+        assert_eq!((p.steps(), p.stats().zmp_violations), (1, 18));
+        assert_eq!(hash, 0x2b2e_2977_2b75_fe78, "t {}", p.t());
+    }
 }

@@ -154,10 +154,16 @@ pub fn ankle_torque_bounds(
     u_rest: &Vector2<f64>,
     sole: &SoleBound,
 ) -> Option<[f64; 2]> {
-    let r0 = contact(model, x, u_rest).reaction.r_n;
+    // Both evaluations share one trig of the angles (the loop calls this every tick).
+    let tr = model.trig(&x.theta);
+    let r_n = |u: &Vector2<f64>| {
+        let dd = model.forward_dynamics_with(&tr, x, u);
+        model.ground_reaction_with(&tr, x, &dd).r_n
+    };
+    let r0 = r_n(u_rest);
     // The slope of R_n in u_st, from a second evaluation one unit of torque on: exact for an
     // affine function up to rounding, and it needs no copy of the dynamics.
-    let r1 = contact(model, x, &(u_rest + Vector2::new(1.0, 0.0))).reaction.r_n - r0;
+    let r1 = r_n(&(u_rest + Vector2::new(1.0, 0.0))) - r0;
     let s = sole.normal_force_scale;
     let (e_h, e_t) = (sole.heel - sole.margin, sole.toe - sole.margin);
     let (d_hi, d_lo) = (1.0 - s * e_h * r1, 1.0 + s * e_t * r1);

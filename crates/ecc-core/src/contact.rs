@@ -100,7 +100,7 @@ pub struct SoleBound {
     pub heel: f64,
     /// Sole ahead of the ankle, m (`> 0`).
     pub toe: f64,
-    /// Distance kept from each edge, m (`>= 0`, less than both `heel` and `toe`).
+    /// Distance kept from each edge, m (`>= 0`, at most `heel` and `toe`).
     pub margin: f64,
     /// Fraction of the modelled `R_n` the bound counts on, in `(0, 1]`.
     pub normal_force_scale: f64,
@@ -121,8 +121,8 @@ impl SoleBound {
         check_positive("heel", heel, "m")?;
         check_positive("toe", toe, "m")?;
         check_non_negative("margin", margin, "m")?;
-        // The margin must leave some sole at both edges.
-        check_range("margin", margin, 0.0, heel.min(toe) * (1.0 - 1e-9), "m")?;
+        // The margin cannot be more than the sole at either edge.
+        check_range("margin", margin, 0.0, heel.min(toe), "m")?;
         check_range("normal_force_scale", normal_force_scale, 1e-3, 1.0, "")?;
         Ok(Self {
             heel,

@@ -732,7 +732,13 @@ mod tests {
         let c = VirtualRobotConfig::from_toml_str("[feet]\ncontact = \"rolling\"\ntip_angle = 0.5").unwrap();
         let feet = c.plant_config().feet;
         assert_eq!((feet.contact, feet.tip_angle), (FootContact::Rolling, 0.5));
-        assert_eq!(VirtualRobotConfig::default().feet.contact, FootContact::Tip);
+        // Rolling is the default; the other two are explicit choices.
+        assert_eq!(VirtualRobotConfig::default().feet.contact, FootContact::Rolling);
+        for (name, contact) in [("tip", FootContact::Tip), ("count", FootContact::Count)] {
+            let c = VirtualRobotConfig::from_toml_str(&format!("[feet]\ncontact = \"{name}\"")).unwrap();
+            assert_eq!(c.plant_config().feet.contact, contact);
+        }
+        assert!(VirtualRobotConfig::from_toml_str("[feet]\ncontact = \"glue\"").is_err());
     }
 
     #[test]

@@ -36,6 +36,14 @@
 //!
 //! [walker]                     # gains, VIM, heel-strike detection (walker::WalkerConfig)
 //! lambda = 0.075
+//! [walker.follow_theta1]       # the stance leg's model-following PID (soft: the sole pays for it)
+//! kp = 32.0
+//! kd = 1.0
+//! [walker.sole]                # the stance ankle is clamped to what this sole carries
+//! heel = 0.03                  # behind the ankle, m; no larger than the real foot's
+//! toe = 0.06                   # ahead of the ankle, m
+//! margin = 0.005               # kept from each edge, m
+//! normal_force_scale = 0.88    # fraction of the model's normal force counted on
 //! [walker.safety]
 //! torque_max = [4.0, 2.0, 2.0]  # exactly three: hip, ankle_a, ankle_b
 //! watchdog_ms = 25.0           # a joint silent this long (loop periods in which it was asked) stops
@@ -51,6 +59,7 @@
 //! bus = "slcan"                # or "dynamixel": the same plant behind three X-series servos
 //! fifo_priority = 90           # its threads: above the loop's when permitted (0: SCHED_OTHER)
 //! output_queue = 1024          # answers waiting for their due time; beyond it the oldest is dropped
+//! [virtual_robot.feet]         # contact = "rolling" (default), "tip" or "count"; heel, toe, tip_angle
 //! [virtual_robot.faults]       # seeded fault injection (virtual_robot::faults)
 //! ```
 //!

@@ -6,8 +6,11 @@
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
+mod support;
+
 use ecc_hw::app::{execute, AppConfig};
 use ecc_hw::runner::StopReason;
+use support::python_on_log;
 
 /// The walking tests run one at a time: each is a real-time loop plus a real-time plant.
 static REAL_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
@@ -143,14 +146,7 @@ print(json.dumps({"counts": counts, "report": report, "truth": len(truth), "expe
                   "dropped": truth[-1]["dropped"], "seq_last": truth[-1]["seq"],
                   "entities": sorted(scenes)}))
 "#;
-    let py = std::process::Command::new("python3")
-        .arg("-c")
-        .arg(script)
-        .arg(&log)
-        .output()
-        .unwrap();
-    assert!(py.status.success(), "{}", String::from_utf8_lossy(&py.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&python_on_log(script, &log)).unwrap();
     assert_eq!(v["counts"]["/joint_state"].as_u64().unwrap(), stats.samples);
     assert!(v["counts"]["/walker"].as_u64().unwrap() > 0);
     eprintln!(
@@ -231,14 +227,7 @@ for sc in scenes:
 assert turned > 0, "no robot_truth figure shows the foot turned"
 print(json.dumps({"rolled": len(rolled), "turned": turned}))
 "#;
-    let py = std::process::Command::new("python3")
-        .arg("-c")
-        .arg(script)
-        .arg(&log)
-        .output()
-        .unwrap();
-    assert!(py.status.success(), "{}", String::from_utf8_lossy(&py.stderr));
-    eprintln!("{}", String::from_utf8_lossy(&py.stdout));
+    eprintln!("{}", String::from_utf8_lossy(&python_on_log(script, &log)));
     std::fs::remove_dir_all(&dir).ok();
 }
 

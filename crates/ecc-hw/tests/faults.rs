@@ -11,6 +11,8 @@
 //! so they are serialised (`LOCK`), and counts compare with a baseline: a joint's stale ticks
 //! minus the stalest healthy joint's, which cancels the staleness scheduling jitter causes.
 
+mod support;
+
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
@@ -537,14 +539,7 @@ with open(sys.argv[1], "rb") as f:
             report = json.loads(message.data)
 print(json.dumps({"stale": stale, "corrupt": corrupt, "n": n, "report": report["faults"]}))
 "#;
-        let py = std::process::Command::new("python3")
-            .arg("-c")
-            .arg(script)
-            .arg(&log)
-            .output()
-            .unwrap();
-        assert!(py.status.success(), "{}", String::from_utf8_lossy(&py.stderr));
-        let v: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&support::python_on_log(script, &log)).unwrap();
         for i in 0..JOINTS {
             assert_eq!(v["stale"][i].as_u64().unwrap(), f.stale[i]);
             assert_eq!(v["report"]["stale"][i].as_u64().unwrap(), f.stale[i]);

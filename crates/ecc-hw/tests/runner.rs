@@ -183,14 +183,7 @@ with open(sys.argv[1], "rb") as f:
             report = json.loads(message.data)
 print(json.dumps({"counts": counts, "report": report}))
 "#;
-    let out = std::process::Command::new("python3")
-        .arg("-c")
-        .arg(script)
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&support::python_on_log(script, &path)).unwrap();
     for topic in [
         "/joint_state",
         "/torque",

@@ -178,6 +178,11 @@ impl PartialEq for Point {
 }
 
 impl Point {
+    /// The controller's two switching surfaces at this point, as evaluated for event location
+    /// (NaN while unarmed).
+    pub fn switching_surfaces(&self) -> [f64; 2] {
+        [self.guards[G_CTRL0], self.guards[G_CTRL0 + 1]]
+    }
     /// The compass state.
     pub fn state(&self) -> CompassState {
         state_of(&self.x)

@@ -659,14 +659,13 @@ impl Plant {
         self.sim.update_controller(|c| c.tau = tau);
         // A torque that jumps at a sample can put an edge moment past zero at once, which no
         // crossing inside the substep would show.
+        // The point re-evaluated for the new torques already holds the edge moments as its
+        // switching surfaces (unarmed, NaN, for `count` and once the foot has departed).
         if self.roll.is_none() {
-            let x = self.sim.point().state();
-            let moments = self.sim.controller().edge_moments(self.model(), &x);
-            if self.sim.controller().departed.is_none() {
-                if let Some(edge) = moments.iter().position(|&m| m >= 0.0) {
-                    self.sim.update_controller(|c| c.departed = Some(edge));
-                    self.depart();
-                }
+            let moments = self.sim.point().switching_surfaces();
+            if let Some(edge) = moments.iter().position(|&m| m >= 0.0) {
+                self.sim.update_controller(|c| c.departed = Some(edge));
+                self.depart();
             }
         }
 

@@ -122,3 +122,17 @@ pub fn mismatched(p: f64) -> CompassParams {
     q.l = q.a + q.b;
     q
 }
+
+/// Runs `script` with `python3 -c`, the log at `path` as its argument (the official `mcap`
+/// reader checks it), and returns what it printed; a failing script fails the test with its
+/// stderr.
+pub fn python_on_log(script: &str, path: &std::path::Path) -> Vec<u8> {
+    let out = std::process::Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .arg(path)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    out.stdout
+}

@@ -980,6 +980,7 @@ pub struct PySimResult {
     rk4_steps: u64,
     // What a log needs.
     x_final: CompassState,
+    mode_final: u8,
     step_data: Vec<StepSummary>,
     event_data: Vec<StepEvent>,
     outcome_data: Outcome,
@@ -995,6 +996,7 @@ impl PySimResult {
             outcome,
             t_final,
             x_final,
+            mode_final,
             rk4_steps,
         } = r;
         let TimeSeries {
@@ -1042,6 +1044,7 @@ impl PySimResult {
             t_final,
             rk4_steps,
             x_final,
+            mode_final,
             step_data: steps,
             event_data: events,
             outcome_data: outcome,
@@ -1090,6 +1093,7 @@ impl PySimResult {
             outcome: self.outcome_data,
             t_final: self.t_final,
             x_final: self.x_final,
+            mode_final: self.mode_final,
             rk4_steps: self.rk4_steps,
         })
     }

@@ -212,15 +212,16 @@ fn state_of(x: &X6) -> CompassState {
     }
 }
 
-/// What one call of [`Hybrid::advance`] did.
+/// What one call of [`Hybrid::advance`] (or any walker's [`crate::walker::Sim::advance`]) did:
+/// `E` the walker's event, `O` its outcome (the compass's by default).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Advance {
+pub enum Advance<E = StepEvent, O = Outcome> {
     /// Reached the next grid point with no event.
     Grid,
     /// Stopped at an event (the state is the post-event state; the grid resumes next call).
-    Event(StepEvent),
+    Event(E),
     /// The run cannot go on.
-    Ended(Outcome),
+    Ended(O),
 }
 
 /// Angles whose trig is `libm`'s own; the trig of every configuration within

@@ -15,7 +15,9 @@ pub mod record;
 pub use ecc_core::rk4;
 pub mod run;
 pub mod scenario;
+pub mod walker;
 
 pub use hybrid::{Advance, FallConfig, Hybrid, SimConfig};
 pub use record::{EventKind, FallReason, Outcome, SimResult, StepEvent, StepSummary, TimeSeries};
-pub use run::{simulate, simulate_with_progress, Progress};
+pub use run::{simulate, simulate_interruptible, simulate_with_progress, Progress};
+pub use walker::{Sim, Walker, WalkerModel};

@@ -1,4 +1,5 @@
-//! Poincaré analysis on the heel-strike section (Eqs. 35–38).
+//! Poincaré analysis on the heel-strike section (Eqs. 35–38), for every walker
+//! ([`crate::walker::Walker`]: the compass and the kneed biped alike).
 //!
 //! Section coordinates `x = [theta2⁺ - theta1⁺, dtheta1⁺, dtheta2⁺]` (Eq. 36): the post-impact
 //! state on the surface `theta1 + theta2 = 2 phi`, so that `theta⁺ = [phi - x0/2, phi + x0/2]`.
@@ -19,9 +20,9 @@
 //! none) and saltation matrices at every event; by differences of the vector field inside each
 //! stage it would cost as much as the six maps.
 
-use crate::hybrid::{Advance, FallConfig, Hybrid, SimConfig};
-use crate::record::{EventKind, Outcome};
-use ecc_core::control::Controller;
+use crate::hybrid::{Advance, FallConfig, SimConfig};
+use crate::record::Outcome;
+use crate::walker::{Sim, WalkEvent, WalkOutcome, Walker, WalkerModel};
 use ecc_core::error::ParamError;
 use ecc_core::model::compass::CompassModel;
 use ecc_core::state::CompassState;
@@ -41,11 +42,13 @@ pub fn section_of(x: &CompassState) -> SectionPoint {
     Vector3::new(x.theta[1] - x.theta[0], x.dtheta[0], x.dtheta[1])
 }
 
-/// Why a return map could not be evaluated.
+/// Why a return map could not be evaluated (`O`: the walker's outcome, the compass's by
+/// default).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum MapError {
-    /// The walker fell (or the run stopped) before the next heel strike.
-    NoReturn(Outcome),
+pub enum MapError<O = Outcome> {
+    /// The walker fell (or the run stopped, or left its phase sequence) before the next heel
+    /// strike.
+    NoReturn(O),
     /// No heel strike within the time limit.
     Timeout,
     /// Newton did not converge.
@@ -59,7 +62,7 @@ pub enum MapError {
     Interrupted,
 }
 
-impl core::fmt::Display for MapError {
+impl<O: core::fmt::Display> core::fmt::Display for MapError<O> {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             MapError::NoReturn(o) => write!(f, "no return to the section: {o}"),
@@ -72,7 +75,10 @@ impl core::fmt::Display for MapError {
         }
     }
 }
-impl std::error::Error for MapError {}
+impl<O: core::fmt::Debug + core::fmt::Display> std::error::Error for MapError<O> {}
+
+/// The map error of walker `M`.
+pub type MapErrorOf<M> = MapError<<M as WalkerModel>::Outcome>;
 
 /// One return of the map: the next post-impact section point and the step's duration.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -118,12 +124,12 @@ impl Default for PoincareConfig {
 ///
 /// # Errors
 /// [`MapError`] when the walker does not come back to the section.
-pub fn return_map<C: Controller + Clone>(
-    model: &CompassModel,
+pub fn return_map<M: Walker<C>, C: Clone>(
+    model: &M,
     ctrl: &C,
     cfg: &SimConfig,
     x: &SectionPoint,
-) -> Result<Return, MapError> {
+) -> Result<Return, MapErrorOf<M>> {
     return_map_interruptible(model, ctrl, cfg, x, &mut || false)
 }
 
@@ -132,20 +138,22 @@ pub fn return_map<C: Controller + Clone>(
 ///
 /// # Errors
 /// As [`return_map`]; [`MapError::Interrupted`] when `interrupted` said yes.
-pub fn return_map_interruptible<C: Controller + Clone>(
-    model: &CompassModel,
+pub fn return_map_interruptible<M: Walker<C>, C: Clone>(
+    model: &M,
     ctrl: &C,
     cfg: &SimConfig,
     x: &SectionPoint,
     interrupted: &mut dyn FnMut() -> bool,
-) -> Result<Return, MapError> {
+) -> Result<Return, MapErrorOf<M>> {
     // Once per map as well: one map is a step (~800 grid steps), fewer than the interval below,
     // and Newton or a sweep evaluates thousands of them.
     if interrupted() {
         return Err(MapError::Interrupted);
     }
-    let x0 = state_from_section(model, x);
-    let mut sim = Hybrid::new(*model, *cfg, ctrl.clone(), 0.0, x0).map_err(MapError::Param)?;
+    let x0 = model.state_from_section(x);
+    let mut sim = model
+        .start(cfg, ctrl.clone(), 0.0, &x0)
+        .map_err(MapError::Param)?;
     let mut n: u64 = 0;
     loop {
         if sim.t() >= cfg.duration {
@@ -158,12 +166,16 @@ pub fn return_map_interruptible<C: Controller + Clone>(
                     return Err(MapError::Interrupted);
                 }
             }
-            Advance::Event(ev) if ev.kind == EventKind::HeelStrike => {
-                let length = 2.0 * model.params().l * ecc_core::math::sin(ev.pre.alpha()).abs();
+            Advance::Event(ev) if ev.is_heel_strike() => {
+                // A fall or a violation that holds right after the reset (the kneed biped's knee
+                // that cannot flex) is no return either.
+                if let Some(o) = sim.ended() {
+                    return Err(MapError::NoReturn(o));
+                }
                 return Ok(Return {
-                    x_next: section_of(&ev.post),
-                    period: ev.t,
-                    length,
+                    x_next: M::section_of(ev.post()),
+                    period: ev.t(),
+                    length: model.step_length(ev.pre()),
                 });
             }
             Advance::Event(_) => {}
@@ -176,24 +188,39 @@ pub fn return_map_interruptible<C: Controller + Clone>(
 ///
 /// # Errors
 /// [`MapError`] if any perturbed run does not return.
-pub fn jacobian<C: Controller + Clone>(
-    model: &CompassModel,
+pub fn jacobian<M: Walker<C>, C: Clone>(
+    model: &M,
     ctrl: &C,
     cfg: &SimConfig,
     x: &SectionPoint,
     d: f64,
-) -> Result<Matrix3<f64>, MapError> {
+) -> Result<Matrix3<f64>, MapErrorOf<M>> {
     central_jacobian(model, ctrl, cfg, x, d, &mut || false)
 }
 
-fn central_jacobian<C: Controller + Clone>(
-    model: &CompassModel,
+/// [`jacobian`] asking `interrupted` inside every map ([`return_map_interruptible`]).
+///
+/// # Errors
+/// As [`jacobian`]; [`MapError::Interrupted`] when `interrupted` said yes.
+pub fn jacobian_interruptible<M: Walker<C>, C: Clone>(
+    model: &M,
+    ctrl: &C,
+    cfg: &SimConfig,
+    x: &SectionPoint,
+    d: f64,
+    interrupted: &mut dyn FnMut() -> bool,
+) -> Result<Matrix3<f64>, MapErrorOf<M>> {
+    central_jacobian(model, ctrl, cfg, x, d, interrupted)
+}
+
+fn central_jacobian<M: Walker<C>, C: Clone>(
+    model: &M,
     ctrl: &C,
     cfg: &SimConfig,
     x: &SectionPoint,
     d: f64,
     intr: &mut dyn FnMut() -> bool,
-) -> Result<Matrix3<f64>, MapError> {
+) -> Result<Matrix3<f64>, MapErrorOf<M>> {
     let mut j = Matrix3::zeros();
     for k in 0..3 {
         let mut xp = *x;
@@ -312,15 +339,15 @@ pub fn spectrum(j: &Matrix3<f64>) -> ([Complex<f64>; 3], [f64; 3]) {
 
 /// `∇F` at `x` by forward differences with step `d`, given `f = F(x)` (3 map evaluations). Its
 /// error is `O(d)` (1e-6–1e-4 at `d = 1e-6`): for steering the quasi-Newton iteration only.
-fn forward_jacobian<C: Controller + Clone>(
-    model: &CompassModel,
+fn forward_jacobian<M: Walker<C>, C: Clone>(
+    model: &M,
     ctrl: &C,
     cfg: &SimConfig,
     x: &SectionPoint,
     f: &SectionPoint,
     d: f64,
     intr: &mut dyn FnMut() -> bool,
-) -> Result<Matrix3<f64>, MapError> {
+) -> Result<Matrix3<f64>, MapErrorOf<M>> {
     let mut j = Matrix3::zeros();
     for k in 0..3 {
         let mut xp = *x;
@@ -353,12 +380,12 @@ enum Matrix {
 ///
 /// # Errors
 /// [`MapError`] when a return fails or the iteration does not converge.
-pub fn fixed_point<C: Controller + Clone>(
-    model: &CompassModel,
+pub fn fixed_point<M: Walker<C>, C: Clone>(
+    model: &M,
     ctrl: &C,
     cfg: &PoincareConfig,
     guess: &SectionPoint,
-) -> Result<FixedPoint, MapError> {
+) -> Result<FixedPoint, MapErrorOf<M>> {
     fixed_point_interruptible(model, ctrl, cfg, guess, &mut || false)
 }
 
@@ -367,13 +394,13 @@ pub fn fixed_point<C: Controller + Clone>(
 ///
 /// # Errors
 /// As [`fixed_point`]; [`MapError::Interrupted`] when `interrupted` said yes.
-pub fn fixed_point_interruptible<C: Controller + Clone>(
-    model: &CompassModel,
+pub fn fixed_point_interruptible<M: Walker<C>, C: Clone>(
+    model: &M,
     ctrl: &C,
     cfg: &PoincareConfig,
     guess: &SectionPoint,
     intr: &mut dyn FnMut() -> bool,
-) -> Result<FixedPoint, MapError> {
+) -> Result<FixedPoint, MapErrorOf<M>> {
     let sim = &cfg.sim;
     let mut x = *guess;
     let mut iterations = 0;
@@ -458,15 +485,16 @@ pub const RETURN_TIME_LIMIT: f64 = 5.0;
 /// by its own name, so that too many steps are not blamed on a `duration`.
 pub const MAX_WARMUP_STEPS: u32 = (1e6 / RETURN_TIME_LIMIT) as u32;
 
-/// A start for Newton: the post-impact section point after a warm-up walk.
+/// A start for Newton: the post-impact section point after a warm-up walk (`O`: the walker's
+/// outcome, the compass's by default).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Warmup {
+pub struct Warmup<O = Outcome> {
     /// The last post-impact section point (the initial state's when no step was taken).
     pub guess: SectionPoint,
     /// Heel strikes walked.
     pub steps: u32,
     /// How the warm-up ended.
-    pub outcome: Outcome,
+    pub outcome: O,
 }
 
 /// Walks `n` steps from `x0` with `sim`'s integrator and falls (no recording, at most
@@ -474,18 +502,18 @@ pub struct Warmup {
 ///
 /// # Errors
 /// [`ParamError`] for an invalid configuration or initial state.
-pub fn warmup<C: Controller>(
-    model: &CompassModel,
+pub fn warmup<M: Walker<C>, C>(
+    model: &M,
     ctrl: C,
     sim: &SimConfig,
-    x0: &CompassState,
+    x0: &M::State,
     n: u32,
-) -> Result<Warmup, ParamError> {
+) -> Result<Warmup<M::Outcome>, ParamError> {
     warmup_interruptible(model, ctrl, sim, x0, n, &mut || false).map(|w| {
         w.unwrap_or(Warmup {
-            guess: section_of(x0),
+            guess: M::section_of(x0),
             steps: 0,
-            outcome: Outcome::Walking { steps: 0 },
+            outcome: <M::Outcome as WalkOutcome>::walking(0),
         })
     })
 }
@@ -495,19 +523,19 @@ pub fn warmup<C: Controller>(
 ///
 /// # Errors
 /// [`ParamError`] for an invalid configuration or initial state.
-pub fn warmup_interruptible<C: Controller>(
-    model: &CompassModel,
+pub fn warmup_interruptible<M: Walker<C>, C>(
+    model: &M,
     ctrl: C,
     sim: &SimConfig,
-    x0: &CompassState,
+    x0: &M::State,
     n: u32,
     interrupted: &mut dyn FnMut() -> bool,
-) -> Result<Option<Warmup>, ParamError> {
+) -> Result<Option<Warmup<M::Outcome>>, ParamError> {
     if n == 0 {
         return Ok(Some(Warmup {
-            guess: section_of(x0),
+            guess: M::section_of(x0),
             steps: 0,
-            outcome: Outcome::Walking { steps: 0 },
+            outcome: <M::Outcome as WalkOutcome>::walking(0),
         }));
     }
     let sim = SimConfig {
@@ -523,7 +551,7 @@ pub fn warmup_interruptible<C: Controller>(
         guess: r
             .steps
             .last()
-            .map_or_else(|| section_of(x0), |s| section_of(&s.post_impact)),
+            .map_or_else(|| M::section_of(x0), |s| M::section_of(&s.post_impact)),
         steps: r.steps.len() as u32,
         outcome: r.outcome,
     }))
@@ -536,14 +564,14 @@ pub fn warmup_interruptible<C: Controller>(
 /// # Errors
 /// The outer [`ParamError`] for an invalid configuration; the inner [`MapError`] when no fixed
 /// point was found from either start.
-pub fn continued_fixed_point<C: Controller + Clone>(
-    model: &CompassModel,
+pub fn continued_fixed_point<M: Walker<C>, C: Clone>(
+    model: &M,
     ctrl: &C,
     cfg: &PoincareConfig,
-    x0: &CompassState,
+    x0: &M::State,
     prev: Option<&SectionPoint>,
     warmup_steps: u32,
-) -> Result<Result<FixedPoint, MapError>, ParamError> {
+) -> Result<Result<FixedPoint, MapErrorOf<M>>, ParamError> {
     continued_fixed_point_interruptible(model, ctrl, cfg, x0, prev, warmup_steps, &mut || false)
 }
 
@@ -552,15 +580,15 @@ pub fn continued_fixed_point<C: Controller + Clone>(
 /// # Errors
 /// As [`continued_fixed_point`]; the inner error is [`MapError::Interrupted`] when
 /// `interrupted` said yes.
-pub fn continued_fixed_point_interruptible<C: Controller + Clone>(
-    model: &CompassModel,
+pub fn continued_fixed_point_interruptible<M: Walker<C>, C: Clone>(
+    model: &M,
     ctrl: &C,
     cfg: &PoincareConfig,
-    x0: &CompassState,
+    x0: &M::State,
     prev: Option<&SectionPoint>,
     warmup_steps: u32,
     intr: &mut dyn FnMut() -> bool,
-) -> Result<Result<FixedPoint, MapError>, ParamError> {
+) -> Result<Result<FixedPoint, MapErrorOf<M>>, ParamError> {
     match prev.map(|g| fixed_point_interruptible(model, ctrl, cfg, g, intr)) {
         Some(Ok(fp)) => return Ok(Ok(fp)),
         Some(Err(MapError::Interrupted)) => return Ok(Err(MapError::Interrupted)),

@@ -1,6 +1,9 @@
 //! What a run produces: the time series, the events, per-step summaries and the outcome.
 
+use crate::walker::{StepOf, WalkerModel};
+use ecc_core::model::compass::CompassModel;
 use ecc_core::state::CompassState;
+use std::io::{self, Write};
 
 /// Time series, one entry per recorded sample (struct of arrays, ready for numpy and plots).
 /// Grid samples are decimated by [`crate::hybrid::SimConfig::record_every`]; every event adds
@@ -103,9 +106,11 @@ pub struct StepEvent {
     pub impulse: [f64; 2],
 }
 
-/// Summary of one walking step, from one heel strike (or the start) to the next.
+/// Summary of one walking step, from one heel strike (or the start) to the next: one type for
+/// every walker, `S` its state and `D` what its steps hold beyond these fields (`()` for the
+/// compass; [`crate::kneed::KneeCycle`], the knee's transitions, for the kneed biped).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StepSummary {
+pub struct StepSummary<S = CompassState, D = ()> {
     /// Step number, 0-based (step 0 starts at the run's start).
     pub index: u32,
     /// Start time, s.
@@ -126,10 +131,12 @@ pub struct StepSummary {
     pub max_abs_u1: f64,
     /// Largest `|u2|`, N·m.
     pub max_abs_u2: f64,
-    /// ZMP range `[min, max]` over the step, m.
+    /// ZMP range `[min, max]` over the step, m (`[inf, -inf]` when the ZMP was never defined).
     pub zmp_range: [f64; 2],
+    /// What the walker's steps hold beyond the fields above.
+    pub detail: D,
     /// Post-impact state at the step's end (after relabelling).
-    pub post_impact: CompassState,
+    pub post_impact: S,
 }
 
 /// Why a run ended.
@@ -230,21 +237,69 @@ impl core::fmt::Display for SimErrorKind {
     }
 }
 
-/// Everything a run produced.
+/// Everything a run of walker `M` produced (the compass by default).
 #[derive(Debug, Clone, PartialEq)]
-pub struct SimResult {
+pub struct SimResult<M: WalkerModel = CompassModel> {
     /// Recorded samples (empty when recording is off).
-    pub series: TimeSeries,
+    pub series: M::Series,
     /// Every event in order.
-    pub events: Vec<StepEvent>,
+    pub events: Vec<M::Event>,
     /// One per completed step.
-    pub steps: Vec<StepSummary>,
+    pub steps: Vec<StepOf<M>>,
     /// Why the run ended.
-    pub outcome: Outcome,
+    pub outcome: M::Outcome,
     /// Final time, s.
     pub t_final: f64,
     /// Final state.
-    pub x_final: CompassState,
+    pub x_final: M::State,
+    /// Final mode (the compass: the controller's mode index; the kneed biped: its phase).
+    pub mode_final: M::Mode,
     /// Integration steps taken (grid steps plus partial steps after events).
     pub rk4_steps: u64,
+}
+
+/// A recorded sample as one CSV row: its float columns, then the mode, the status bits, the step
+/// and the stance foot's `(x, y)` — one writer for every walker's samples.
+pub trait CsvRow {
+    /// The header line: SI units, rad.
+    const CSV_HEADER: &'static str;
+    /// Writes the row and its newline (`NaN`, `inf` spelled out).
+    ///
+    /// # Errors
+    /// Those of `w`.
+    fn write_csv_row<W: Write + ?Sized>(&self, w: &mut W) -> io::Result<()>;
+}
+
+/// A CSV field: shortest round-trip decimal, `NaN`/`inf` spelled as numpy and pandas read them.
+///
+/// # Errors
+/// Those of `w`.
+pub fn csv_num<W: Write + ?Sized>(w: &mut W, v: f64) -> io::Result<()> {
+    if v.is_nan() {
+        w.write_all(b"NaN")
+    } else if v.is_infinite() {
+        w.write_all(if v > 0.0 { b"inf" } else { b"-inf" })
+    } else {
+        write!(w, "{v}")
+    }
+}
+
+/// The row layout every [`CsvRow`] shares: `floats`, then `mode,status,step,foot_x,foot_y`.
+pub(crate) fn write_csv_cells<W: Write + ?Sized>(
+    w: &mut W,
+    floats: &[f64],
+    mode: u8,
+    status: u8,
+    step: u32,
+    foot: [f64; 2],
+) -> io::Result<()> {
+    for &v in floats {
+        csv_num(w, v)?;
+        w.write_all(b",")?;
+    }
+    write!(w, "{mode},{status},{step},")?;
+    csv_num(w, foot[0])?;
+    w.write_all(b",")?;
+    csv_num(w, foot[1])?;
+    w.write_all(b"\n")
 }

@@ -145,7 +145,7 @@ fn fig12_energy_rises_at_lambda_between_transitions() {
     // Per step: the input is lambda T, and on the cycle it pays for the knee and heel strikes.
     let last = r.steps.last().unwrap();
     assert!((last.energy_input - lambda * last.period).abs() < 1e-9);
-    let losses = last.energy_change[2] + last.energy_change[3];
+    let losses = last.detail.energy_change[2] + last.detail.energy_change[3];
     assert!(
         (last.energy_input + losses).abs() < 1e-6,
         "{} vs {losses}",
@@ -210,11 +210,11 @@ fn fig12_swing_foot_clears_the_ground() {
     let (_, r, _) = fig12_run();
     for s in &r.steps[1..] {
         assert!(
-            s.min_swing_clearance > 0.02,
+            s.detail.min_swing_clearance > 0.02,
             "clearance {}",
-            s.min_swing_clearance
+            s.detail.min_swing_clearance
         );
-        assert!(s.lock_knee_angle > 0.3);
+        assert!(s.detail.lock_knee_angle > 0.3);
     }
     // Over the last step, the swing foot is above the ground between the two heel strikes.
     let ts = &r.series;

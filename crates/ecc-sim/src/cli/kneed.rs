@@ -13,12 +13,13 @@ use super::output::{
 };
 use super::run::{interrupted_run, Stopped};
 use super::{interrupt, CliError, FixedPointArgs, RunArgs};
+use ecc_core::model::kneed::KneedModel;
 use ecc_sim::kneed::{
-    self, KneedEvent, KneedLog, KneedMapError, KneedObserver, KneedSample, KneedScenario, KneedStepSummary,
+    self, KneedEvent, KneedLog, KneedMapError, KneedSample, KneedScenario, KneedStepSummary,
 };
 use ecc_sim::log::LogOptions;
 use ecc_sim::output::OutputFile;
-use ecc_sim::run::{Flow, Progress};
+use ecc_sim::run::{Flow, Progress, RunObserver};
 
 fn configure(sc: &mut KneedScenario, duration: Option<f64>, h: Option<f64>) -> Result<(), CliError> {
     if let Some(d) = duration {
@@ -58,7 +59,7 @@ impl<W: Write> Streams<'_, W> {
     }
 }
 
-impl<W: Write> KneedObserver for Streams<'_, W> {
+impl<W: Write> RunObserver<KneedModel> for Streams<'_, W> {
     fn sample(&mut self, s: &KneedSample) -> Flow {
         // Writing a sample costs microseconds: 4096 of them between two progress reports would
         // be too long to answer Ctrl-C in; the flag is one relaxed load.
@@ -210,7 +211,7 @@ pub fn run(a: &RunArgs, w: &mut impl Write, mut sc: KneedScenario) -> Result<(),
 /// The warm-up's observer: the last completed step, and the interrupt poll.
 struct LastStep(Option<KneedStepSummary>);
 
-impl KneedObserver for LastStep {
+impl RunObserver<KneedModel> for LastStep {
     fn sample(&mut self, _s: &KneedSample) -> Flow {
         Flow::Continue
     }

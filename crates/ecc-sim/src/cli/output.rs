@@ -5,7 +5,7 @@ use super::CliError;
 use ecc_sim::output::{check_distinct, OutputFile, OutputPath};
 use ecc_sim::run::Progress;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressState, ProgressStyle};
-use std::io::{self, IsTerminal, Write};
+use std::io::{self, IsTerminal};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -151,16 +151,7 @@ pub fn cell(v: f64, prec: usize) -> String {
     }
 }
 
-/// A CSV field: shortest round-trip decimal, `NaN`/`inf` spelled as numpy and pandas read them.
-pub fn csv_num(w: &mut impl Write, v: f64) -> io::Result<()> {
-    if v.is_nan() {
-        w.write_all(b"NaN")
-    } else if v.is_infinite() {
-        w.write_all(if v > 0.0 { b"inf" } else { b"-inf" })
-    } else {
-        write!(w, "{v}")
-    }
-}
+pub use ecc_sim::record::csv_num;
 
 /// A number for messages: as typed for ordinary magnitudes (`3000`, `0.001`), in exponent form
 /// for huge or tiny ones (`1e308`, not a 309-digit number; `1e-300`).

@@ -1,23 +1,20 @@
 //! `ecc-sim run`: simulate a scenario, print the per-step table and the outcome, write the MCAP
 //! log and optionally the time series as CSV.
 
-use super::output::{
-    cell, check_distinct_outputs, check_output, csv_num, fmt_float, progress_enabled, SimProgress,
-};
+use super::output::{cell, check_distinct_outputs, check_output, fmt_float, progress_enabled, SimProgress};
 use super::{interrupt, load_scenario, out, CliError, RunArgs};
 use ecc_core::control::{AnkleRule, AnyController};
 use ecc_core::model::compass::CompassModel;
 use ecc_sim::log::{LogMeta, LogOptions, McapLogger, SampleRecord};
 use ecc_sim::output::{OutputFile, OutputKind, OutputPath};
-use ecc_sim::record::{StepEvent, StepSummary};
+use ecc_sim::record::{CsvRow, StepEvent, StepSummary};
 use ecc_sim::run::{run_observed, Flow, Progress, RunEnd, RunObserver, Sample};
 use ecc_sim::scenario::Scenario;
 use std::io::{self, Write};
 use std::path::PathBuf;
 
 /// The CSV header of the time series.
-pub const CSV_HEADER: &str =
-    "t,theta1,theta2,dtheta1,dtheta2,u1,u2,E,E_phi,zmp,R_n,R_t,mode,status,step,foot_x,foot_y";
+pub const CSV_HEADER: &str = <Sample as CsvRow>::CSV_HEADER;
 
 /// The controller and its gains in words (for the header and the log's metadata).
 pub fn controller_text(c: &AnyController) -> String {
@@ -510,26 +507,5 @@ fn print_step_row(w: &mut impl Write, model: &CompassModel, s: &StepSummary) {
 
 /// Writes one CSV row of the time series (columns of [`CSV_HEADER`]).
 fn write_csv_row(w: &mut impl Write, s: &Sample) -> io::Result<()> {
-    for v in [
-        s.t,
-        s.theta[0],
-        s.theta[1],
-        s.dtheta[0],
-        s.dtheta[1],
-        s.u[0],
-        s.u[1],
-        s.energy,
-        s.virtual_energy,
-        s.zmp,
-        s.r_n,
-        s.r_t,
-    ] {
-        csv_num(w, v)?;
-        w.write_all(b",")?;
-    }
-    write!(w, "{},{},{},", s.mode, s.status, s.step)?;
-    csv_num(w, s.stance_foot[0])?;
-    w.write_all(b",")?;
-    csv_num(w, s.stance_foot[1])?;
-    w.write_all(b"\n")
+    s.write_csv_row(w)
 }

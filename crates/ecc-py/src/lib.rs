@@ -15,6 +15,7 @@
 //! | [`sim`] | `SimConfig`, `Scenario`, `simulate`, `SimResult`, `StepEvent`, `StepSummary`, `Outcome` |
 //! | [`analysis`] | `PoincareConfig`, `return_map`, `jacobian`, `fixed_point`, `spectrum`, `sweep` |
 //! | [`mcap_io`] | `write_mcap`, `read_mcap`, `McapLog` |
+//! | [`kneed`] | `KneedParams`, `KneedModel` (M, C, g, energies, kinematics, knee strike, heel strike), `KneeStrike`, `KneedHeelStrike`, `KneedEcc` |
 //! | [`errors`] | `ParamError`, `StateError`, `ScenarioError`, `PoincareError`, `LogError` |
 #![warn(missing_docs)]
 #![deny(unsafe_code)]
@@ -25,6 +26,7 @@ pub mod control;
 pub mod convert;
 pub mod errors;
 pub mod interrupt;
+pub mod kneed;
 pub mod mcap_io;
 pub mod model;
 pub mod params;
@@ -57,6 +59,7 @@ fn _ecc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     sim::register(m)?;
     analysis::register(m)?;
     mcap_io::register(m)?;
+    kneed::register(m)?;
     Ok(())
 }
 

@@ -189,6 +189,13 @@ pub struct PyParamSpec {
     inner: ParamSpec,
 }
 
+impl PyParamSpec {
+    /// Wraps a spec (also the kneed biped's, `KneedParams.specs()`).
+    pub fn from_spec(s: ParamSpec) -> Self {
+        Self { inner: s }
+    }
+}
+
 #[pymethods]
 impl PyParamSpec {
     /// Field name.

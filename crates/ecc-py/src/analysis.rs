@@ -48,7 +48,7 @@ fn bad(field: &'static str, value: f64, range: (f64, f64)) -> Error {
     })
 }
 
-fn check_poincare(c: &PoincareConfig) -> Result<()> {
+pub(crate) fn check_poincare(c: &PoincareConfig) -> Result<()> {
     c.sim.validate()?;
     if !(c.fd_step.is_finite() && c.fd_step > 0.0 && c.fd_step < 0.1) {
         return Err(bad("fd_step", c.fd_step, (0.0, 0.1)));
@@ -191,10 +191,33 @@ fn vec3(py: Python<'_>, x: &SectionPoint) -> Py<PyAny> {
 /// section coordinates `x = [theta2⁺ - theta1⁺, dtheta1⁺, dtheta2⁺]` (Eq. 36), the step's
 /// period, length and speed, the Jacobian `∇F(x*)` (Eq. 38, central differences with step
 /// `fd_step`), its eigenvalues (Floquet multipliers, by decreasing modulus) and singular values.
+///
+/// The kneed biped's (`fixed_point("fig12")`) is on the same section, just after the heel strike
+/// with the new swing knee straight and released: its `theta`, `dtheta` have three entries.
 #[pyclass(name = "FixedPoint", module = "ecc", frozen)]
 pub struct PyFixedPoint {
     inner: FixedPoint,
-    model: CompassModel,
+    walker: FixedPointWalker,
+}
+
+/// Whose fixed point: the compass's post-impact state follows from its model; the kneed biped's
+/// is computed when it is found ([`crate::kneed_sim`]).
+enum FixedPointWalker {
+    Compass(CompassModel),
+    Kneed {
+        post: ecc_core::model::kneed::KneedState,
+        energy: f64,
+    },
+}
+
+impl PyFixedPoint {
+    /// A kneed biped's fixed point with its post-impact state and energy.
+    pub(crate) fn kneed(inner: FixedPoint, post: ecc_core::model::kneed::KneedState, energy: f64) -> Self {
+        Self {
+            inner,
+            walker: FixedPointWalker::Kneed { post, energy },
+        }
+    }
 }
 
 #[pymethods]
@@ -204,22 +227,37 @@ impl PyFixedPoint {
     fn x(&self, py: Python<'_>) -> Py<PyAny> {
         vec3(py, &self.inner.x)
     }
-    /// The post-impact angles of the limit cycle, rad.
+    /// The post-impact angles of the limit cycle, rad (three for the kneed biped).
     #[getter]
     fn theta<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
-        let s = state_of_section(&self.model, &self.inner.x);
-        array1(py, [s.theta[0], s.theta[1]])
+        match &self.walker {
+            FixedPointWalker::Compass(model) => {
+                let s = state_of_section(model, &self.inner.x);
+                array1(py, [s.theta[0], s.theta[1]])
+            }
+            FixedPointWalker::Kneed { post, .. } => array1(py, [post.theta[0], post.theta[1], post.theta[2]]),
+        }
     }
-    /// The post-impact rates of the limit cycle, rad/s.
+    /// The post-impact rates of the limit cycle, rad/s (three for the kneed biped).
     #[getter]
     fn dtheta<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
-        let s = state_of_section(&self.model, &self.inner.x);
-        array1(py, [s.dtheta[0], s.dtheta[1]])
+        match &self.walker {
+            FixedPointWalker::Compass(model) => {
+                let s = state_of_section(model, &self.inner.x);
+                array1(py, [s.dtheta[0], s.dtheta[1]])
+            }
+            FixedPointWalker::Kneed { post, .. } => {
+                array1(py, [post.dtheta[0], post.dtheta[1], post.dtheta[2]])
+            }
+        }
     }
     /// The energy just after impact on the limit cycle, J.
     #[getter]
     fn energy(&self) -> f64 {
-        self.model.energy(&state_of_section(&self.model, &self.inner.x))
+        match &self.walker {
+            FixedPointWalker::Compass(model) => model.energy(&state_of_section(model, &self.inner.x)),
+            FixedPointWalker::Kneed { energy, .. } => *energy,
+        }
     }
     /// `|F(x*) - x*|`.
     #[getter]
@@ -420,6 +458,10 @@ pub fn jacobian(
 /// `ecc-sim fixed-point`), with the scenario's integrator settings unless `config` is given — or
 /// `fixed_point(model, controller, guess)` with a section point `guess` of shape `(3,)`.
 /// Raises `PoincareError` when Newton does not converge or the walker does not return.
+///
+/// The kneed biped (§6): `fixed_point(kneed_scenario)` with a `KneedScenario` or a kneed
+/// scenario name (`"fig12"`), as `ecc-sim fixed-point fig12`; the `FixedPoint`'s `theta` and
+/// `dtheta` then have three entries (the new swing knee straight and released).
 #[pyfunction]
 #[pyo3(signature = (scenario_or_model, controller = None, guess = None, /, *, warmup = IntArg::of(10), config = None))]
 #[pyo3(text_signature = "(scenario_or_model, controller=None, guess=None, /, *, warmup=10, config=None)")]
@@ -433,6 +475,15 @@ pub fn fixed_point(
 ) -> Result<PyFixedPoint> {
     let warmup = warmup.to_u32("warmup")?;
     let guess = guess.map(|g| section("guess", &g)).transpose()?;
+    // The kneed biped: a `KneedScenario` or a kneed scenario name (`"fig12"`).
+    if let Some(case) = crate::kneed_sim::kneed_case_arg(scenario_or_model, "fixed_point")? {
+        if controller.is_some() {
+            return Err(Error::Type(
+                "fixed_point(scenario, ...) takes no controller: use KneedScenario.replace(...)".into(),
+            ));
+        }
+        return crate::kneed_sim::fixed_point_case(py, case, guess, warmup, config.map(|c| c.inner));
+    }
     match scenario_arg(scenario_or_model)? {
         Some(sc) => {
             if controller.is_some() {
@@ -456,7 +507,10 @@ pub fn fixed_point(
                     poll,
                 )?)
             })??;
-            Ok(PyFixedPoint { inner: fp, model })
+            Ok(PyFixedPoint {
+                inner: fp,
+                walker: FixedPointWalker::Compass(model),
+            })
         }
         None => {
             let (Some(c), Some(g)) = (controller, guess) else {
@@ -470,7 +524,10 @@ pub fn fixed_point(
             let fp = detach_polling(py, move |poll| {
                 poincare::fixed_point_interruptible(&m, &ctrl, &cfg, &g, poll)
             })??;
-            Ok(PyFixedPoint { inner: fp, model: m })
+            Ok(PyFixedPoint {
+                inner: fp,
+                walker: FixedPointWalker::Compass(m),
+            })
         }
     }
 }

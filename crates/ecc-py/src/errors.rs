@@ -161,7 +161,7 @@ pub fn param_kind_name(k: ParamErrorKind) -> &'static str {
 }
 
 /// An exception instance of type `E` with `message`, then `attrs` set on it.
-fn with_attrs<'py, E: pyo3::PyTypeInfo>(
+pub(crate) fn with_attrs<'py, E: pyo3::PyTypeInfo>(
     py: Python<'py>,
     message: String,
     attrs: &[(&str, Bound<'py, PyAny>)],

@@ -16,6 +16,7 @@
 //! | [`analysis`] | `PoincareConfig`, `return_map`, `jacobian`, `fixed_point`, `spectrum`, `sweep` |
 //! | [`mcap_io`] | `write_mcap`, `read_mcap`, `McapLog` |
 //! | [`kneed`] | `KneedParams`, `KneedModel` (M, C, g, energies, kinematics, knee strike, heel strike), `KneeStrike`, `KneedHeelStrike`, `KneedEcc` |
+//! | [`kneed_sim`] | `KneedScenario`, `KneedSimResult`, `KneedEvent`, `KneedStepSummary`, `KneedOutcome`; the kneed branches of `simulate` and `fixed_point` |
 //! | [`errors`] | `ParamError`, `StateError`, `ScenarioError`, `PoincareError`, `LogError` |
 #![warn(missing_docs)]
 #![deny(unsafe_code)]
@@ -27,6 +28,7 @@ pub mod convert;
 pub mod errors;
 pub mod interrupt;
 pub mod kneed;
+pub mod kneed_sim;
 pub mod mcap_io;
 pub mod model;
 pub mod params;
@@ -60,6 +62,7 @@ fn _ecc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     analysis::register(m)?;
     mcap_io::register(m)?;
     kneed::register(m)?;
+    kneed_sim::register(m)?;
     Ok(())
 }
 

@@ -530,7 +530,7 @@ pub(crate) fn apply_overrides(
 }
 
 /// The most memory a run may reserve for its records before it starts.
-const MAX_RECORD_BYTES: f64 = 4.0 * 1024.0 * 1024.0 * 1024.0;
+pub(crate) const MAX_RECORD_BYTES: f64 = 4.0 * 1024.0 * 1024.0 * 1024.0;
 
 /// Refuses a run whose records would not fit: `ecc_sim::simulate` reserves the time series and
 /// the event lists up front (from the duration), and a failed allocation would abort the
@@ -584,6 +584,10 @@ fn run(py: Python<'_>, sc: &Scenario) -> Result<PySimResult> {
 /// arguments override the integrator settings (`config` replaces them all, then `duration`, `h`,
 /// `max_steps`, `record_every` override single fields). The controller is copied: the object
 /// passed in is not changed. A fall is a result (`SimResult.outcome`), not an exception.
+///
+/// The kneed biped (§6): `simulate(kneed_scenario, ...)` with a `KneedScenario` or a kneed
+/// scenario name (`"fig12"`) returns a `KneedSimResult` (three angles, the Fig. 11 phases and
+/// transitions), with the same keyword arguments.
 #[pyfunction]
 #[pyo3(signature = (scenario_or_model, controller = None, theta0 = None, dtheta0 = None, /, *, config = None, duration = None, h = None, max_steps = None, record_every = None))]
 #[allow(clippy::too_many_arguments)]
@@ -598,7 +602,19 @@ pub fn simulate(
     #[pyo3(from_py_with = float_or_none)] h: Option<f64>,
     max_steps: Option<IntArg>,
     record_every: Option<IntArg>,
-) -> Result<PySimResult> {
+) -> Result<Py<PyAny>> {
+    // The kneed biped: a `KneedScenario` or a kneed scenario name (`"fig12"`).
+    if let Some(case) = crate::kneed_sim::kneed_case_arg(scenario_or_model, "simulate")? {
+        if controller.is_some() || theta0.is_some() || dtheta0.is_some() {
+            return Err(Error::Type(
+                "simulate(scenario, ...) takes no controller or initial state: use \
+                 KneedScenario.replace(...) to change them"
+                    .into(),
+            ));
+        }
+        let r = crate::kneed_sim::simulate_case(py, case, config, duration, h, max_steps, record_every)?;
+        return Ok(Py::new(py, r)?.into_any());
+    }
     let mut sc = match scenario_arg(scenario_or_model)? {
         Some(sc) => {
             if controller.is_some() || theta0.is_some() || dtheta0.is_some() {
@@ -632,7 +648,7 @@ pub fn simulate(
         }
     };
     apply_overrides(&mut sc.sim, config, duration, h, max_steps, record_every)?;
-    run(py, &sc)
+    Ok(Py::new(py, run(py, &sc)?)?.into_any())
 }
 
 /// For `bench/overhead.py`: runs `scenario` `repeat` times with `ecc_sim::simulate` entirely in

@@ -5,8 +5,11 @@ M, C, g, energies, kinematics, the heel-strike map, ground reaction and ZMP), ev
 of the paper (``Passive``, ``VirtualGravity``, ``EccRatio``, ``EnergyTracking``,
 ``EnergyFeedback``, ``EccZmp``), the event-exact hybrid simulator (``simulate``), Poincaré
 analysis (``fixed_point``, ``jacobian``, ``sweep``) and MCAP logs (``write_mcap``,
-``read_mcap``). Everything is computed by the Rust crates ecc-core and ecc-sim; this package
-only converts arguments (numpy in, numpy out). Long computations release the GIL.
+``read_mcap``); and the kneed biped of §6 (``KneedModel``: M, C, g, energies, the knee strike
+of Eqs. 41–43 and the heel strike; ``KneedEcc``, Eq. 40; ``simulate("fig12")`` and
+``fixed_point("fig12")``, whose states have three angles). Everything is computed by the Rust
+crates ecc-core and ecc-sim; this package only converts arguments (numpy in, numpy out). Long
+computations release the GIL.
 
 Conventions: ``theta = [theta1 (stance), theta2 (swing)]`` in rad from the true vertical,
 positive toward the walking direction; ``u = [u1 (ankle), u2 (hip)]`` with ``tau = S u``.
@@ -18,6 +21,7 @@ True
 """
 
 from ecc._ecc import (
+    KNEED_NAMED,
     NAMED,
     STATUS_DENOMINATOR_SATURATED,
     STATUS_NON_FINITE_OUTPUT,
@@ -34,6 +38,16 @@ from ecc._ecc import (
     FixedPoint,
     GroundReaction,
     HeelStrike,
+    KneeStrike,
+    KneedEcc,
+    KneedEvent,
+    KneedHeelStrike,
+    KneedModel,
+    KneedOutcome,
+    KneedParams,
+    KneedScenario,
+    KneedSimResult,
+    KneedStepSummary,
     Limits,
     LogError,
     MapReturn,
@@ -71,6 +85,7 @@ from ecc._ecc import (
 )
 
 __all__ = [
+    "KNEED_NAMED",
     "NAMED",
     "STATUS_DENOMINATOR_SATURATED",
     "STATUS_NON_FINITE_OUTPUT",
@@ -87,6 +102,16 @@ __all__ = [
     "FixedPoint",
     "GroundReaction",
     "HeelStrike",
+    "KneeStrike",
+    "KneedEcc",
+    "KneedEvent",
+    "KneedHeelStrike",
+    "KneedModel",
+    "KneedOutcome",
+    "KneedParams",
+    "KneedScenario",
+    "KneedSimResult",
+    "KneedStepSummary",
     "Limits",
     "LogError",
     "MapReturn",

@@ -145,9 +145,9 @@ def test_wrong_types_and_missing_arguments(model: ecc.CompassModel) -> None:
     with pytest.raises(TypeError, match="takes no controller"):
         ecc.simulate("fig7", ecc.Passive())
     with pytest.raises(TypeError, match="not int"):
-        ecc.simulate(42)  # type: ignore[arg-type]
+        ecc.simulate(42)  # type: ignore[call-overload]
     with pytest.raises(TypeError):
-        ecc.simulate(model, "ecc_ratio", [0, 0], [0, 0])  # type: ignore[arg-type]
+        ecc.simulate(model, "ecc_ratio", [0, 0], [0, 0])  # type: ignore[call-overload]
     with pytest.raises(TypeError):
         ecc.Controller()  # type: ignore[call-arg]
     with pytest.raises(TypeError, match="a controller and a guess"):

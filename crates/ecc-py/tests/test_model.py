@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import pickle
+from typing import Any
 
 import numpy as np
 import pytest
@@ -211,7 +212,8 @@ def test_sim_config() -> None:
     c = ecc.SimConfig()
     assert (c.h, c.duration, c.max_steps, c.record_every) == (1e-3, 10.0, None, 1)
     assert c.replace(max_steps=5).max_steps == 5
-    assert ecc.SimConfig(**{**c.replace(max_steps=5).to_dict(), "max_steps": None}) == c
+    cleared: dict[str, Any] = {**c.replace(max_steps=5).to_dict(), "max_steps": None}
+    assert ecc.SimConfig(**cleared) == c
     r = ecc.simulate("fig7", duration=2.0, record_every=0)
     assert len(r) == 0 and len(r.steps) >= 2
     r10 = ecc.simulate("fig7", duration=2.0, record_every=10)

@@ -434,6 +434,66 @@ pub(crate) mod ecc_sim_kneed {
             }
         })
     }
+
+    #[cfg(test)]
+    #[allow(clippy::unwrap_used)]
+    mod tests {
+        use super::*;
+        use std::mem::size_of;
+
+        /// The memory guard's estimate is what `KneedRecorder` reserves (if ecc-sim changes its
+        /// reservation, this fails instead of the guard silently letting a run abort).
+        #[test]
+        fn record_bytes_is_what_the_recorder_reserves() {
+            for (duration, h, record_every) in
+                [(10.0, 1e-3, 1), (1e4, 1e-3, 7), (3.0, 1e-4, 0), (0.5, 3e-3, 2)]
+            {
+                let cfg = SimConfig {
+                    duration,
+                    h,
+                    record_every,
+                    ..SimConfig::default()
+                };
+                let r = kneed::KneedRecorder::for_config(&cfg);
+                let s = &r.series;
+                let f = |cap: usize, size: usize| (cap * size) as f64;
+                let reserved = f(s.t.capacity(), 8)
+                    + f(s.theta.capacity(), 24)
+                    + f(s.dtheta.capacity(), 24)
+                    + f(s.u.capacity(), 16)
+                    + f(s.energy.capacity(), 8)
+                    + f(s.x_g.capacity(), 8)
+                    + f(s.clearance.capacity(), 8)
+                    + f(s.r_n.capacity(), 8)
+                    + f(s.r_t.capacity(), 8)
+                    + f(s.phase.capacity(), 1)
+                    + f(s.status.capacity(), 1)
+                    + f(s.step.capacity(), 4)
+                    + f(s.stance_foot.capacity(), 16)
+                    + f(r.events.capacity(), size_of::<KneedEvent>())
+                    + f(r.steps.capacity(), size_of::<KneedStepSummary>());
+                let est = record_bytes(&cfg);
+                assert!(est >= reserved, "{duration} s: {est} < {reserved}");
+                assert!(
+                    est <= reserved + 2.0 * size_of::<KneedStepSummary>() as f64,
+                    "{duration} s: {est} vs {reserved}"
+                );
+            }
+        }
+
+        #[test]
+        fn fig12_is_ecc_sims() {
+            let c = named("fig12").unwrap();
+            let k = kneed::fig12();
+            assert_eq!(
+                (c.model, c.controller, c.x0, c.sim),
+                (k.model, k.controller, k.x0, k.sim)
+            );
+            assert_eq!(poincare_config(&c), kneed::poincare_config(&k));
+            assert_eq!(names(), ["fig12"]);
+            assert!(named("fig7").is_none());
+        }
+    }
 }
 // =============================================================================================
 // End of the ecc-sim section.

@@ -134,3 +134,33 @@ fn broadcasting_rows() {
     ));
     assert!(broadcast(&[("theta", 5, true), ("dtheta", 4, true)]).is_err());
 }
+
+/// `KneedParams(...)` restates Table 2 as literals in its `#[pyo3(signature)]`, and its specs'
+/// defaults are Table 2.
+#[test]
+fn kneed_signature_defaults_are_table2() {
+    let t = ecc_core::model::kneed::KneedParams::table2();
+    assert_eq!(
+        (t.m_h, t.m2, t.m3, t.a2, t.b2, t.a3, t.b3, t.g, t.phi),
+        (10.0, 3.0, 2.0, 0.2, 0.3, 0.25, 0.25, 9.81, 0.0)
+    );
+    for s in ecc_core::model::kneed::KneedParams::SPECS.iter() {
+        assert_eq!(t.get(s.name), Some(s.default), "{}", s.name);
+    }
+}
+
+#[test]
+fn kneed_controller_text() -> Result<(), ecc_core::error::ParamError> {
+    use crate::kneed::kneed_ecc_repr;
+    use ecc_core::kneed::KneedEcc;
+    assert_eq!(
+        kneed_ecc_repr(&KneedEcc::fig12()),
+        "KneedEcc(lambda_=5.0, mu=4.0)"
+    );
+    let l = KneedEcc::new(5.0, 4.0)?.with_limits(Limits::new(5.0, 6.0, 1e-3)?);
+    assert_eq!(
+        kneed_ecc_repr(&l),
+        "KneedEcc(lambda_=5.0, mu=4.0, limits=Limits(u1_max=5.0, u2_max=6.0, denom_min=0.001))"
+    );
+    Ok(())
+}

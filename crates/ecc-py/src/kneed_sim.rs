@@ -34,11 +34,10 @@ pub(crate) mod ecc_sim_kneed {
     use ecc_core::kneed::KneedEcc;
     use ecc_core::model::kneed::{KneedModel, KneedState};
     use ecc_sim::kneed::{
-        self, KneedEvent, KneedMapError, KneedObserver, KneedOutcome, KneedSample, KneedScenario,
-        KneedSimResult, KneedStepSummary, KneedTimeSeries, SequenceViolation,
+        self, KneedEvent, KneedMapError, KneedOutcome, KneedScenario, KneedSimResult, KneedStepSummary,
+        KneedTimeSeries, SequenceViolation,
     };
     use ecc_sim::record::Outcome;
-    use ecc_sim::run::{Flow, Progress};
 
     pub use ecc_sim::hybrid::SimConfig;
     pub use ecc_sim::poincare::{FixedPoint, PoincareConfig, SectionPoint, MAX_WARMUP_STEPS};
@@ -241,10 +240,10 @@ pub(crate) mod ecc_sim_kneed {
             cost_of_transport: s.cost_of_transport,
             max_abs_u1: s.max_abs_u1,
             max_abs_u2: s.max_abs_u2,
-            t_transitions: s.t_transitions,
-            lock_knee_angle: s.lock_knee_angle,
-            energy_change: s.energy_change,
-            min_swing_clearance: s.min_swing_clearance,
+            t_transitions: s.detail.t_transitions,
+            lock_knee_angle: s.detail.lock_knee_angle,
+            energy_change: s.detail.energy_change,
+            min_swing_clearance: s.detail.min_swing_clearance,
             post_impact: s.post_impact,
         }
     }
@@ -257,7 +256,7 @@ pub(crate) mod ecc_sim_kneed {
             outcome: o,
             t_final,
             x_final,
-            phase_final,
+            mode_final: phase_final,
             rk4_steps,
         } = r;
         let KneedTimeSeries {
@@ -345,56 +344,21 @@ pub(crate) mod ecc_sim_kneed {
         kneed::state_from_section(model, x)
     }
 
-    /// The warm-up's observer: the last completed step, and the interrupt poll (bounded memory
-    /// however many steps are asked for, as the command line's).
-    struct LastStep<'a> {
-        last: Option<KneedStepSummary>,
-        poll: &'a mut dyn FnMut() -> bool,
-    }
-
-    impl KneedObserver for LastStep<'_> {
-        fn sample(&mut self, _s: &KneedSample) -> Flow {
-            Flow::Continue
-        }
-        fn event(&mut self, _e: &KneedEvent) -> Flow {
-            Flow::Continue
-        }
-        fn step(&mut self, s: &KneedStepSummary) -> Flow {
-            self.last = Some(*s);
-            Flow::Continue
-        }
-        fn progress(&mut self, _p: &Progress) -> Flow {
-            if (self.poll)() {
-                Flow::Stop
-            } else {
-                Flow::Continue
-            }
-        }
-    }
-
-    /// Newton's first guess as `ecc-sim fixed-point` makes it: walk `n` steps from the case's
-    /// initial state with the settings `sim` (no recording, a duration of at least 2 s per step)
-    /// and take the last step's post-impact section point, or `x0`'s when no step completes or
-    /// the walk cannot start. `None` when `poll` said stop.
+    /// Newton's first guess as `ecc-sim fixed-point` makes it ([`kneed::warmup_interruptible`],
+    /// the compass's warm-up): walk `n` steps from the case's initial state with the settings
+    /// `sim` (no recording) and take the last step's post-impact section point, or `x0`'s when no
+    /// step completes or the walk cannot start. `None` when `poll` said stop.
     pub fn warmup_guess(
         case: &Case,
         sim: &SimConfig,
         n: u32,
         poll: &mut dyn FnMut() -> bool,
     ) -> Option<SectionPoint> {
-        let warm = SimConfig {
-            max_steps: Some(n),
-            record_every: 0,
-            duration: case.sim.duration.max(f64::from(n) * 2.0),
-            ..*sim
-        };
-        let mut obs = LastStep { last: None, poll };
-        let guess = match kneed::run_observed(&case.model, &warm, case.controller, &case.x0, &mut obs) {
-            Ok(end) if end.stopped => return None,
-            Ok(_) => obs.last.map(|s| kneed::section_of(&s.post_impact)),
-            Err(_) => None,
-        };
-        Some(guess.unwrap_or_else(|| kneed::section_of(&case.x0)))
+        match kneed::warmup_interruptible(&case.model, case.controller, sim, &case.x0, n, poll) {
+            Ok(Some(w)) => Some(w.guess),
+            Ok(None) => None,
+            Err(_) => Some(kneed::section_of(&case.x0)),
+        }
     }
 
     /// Why the kneed fixed point was not found.

@@ -558,3 +558,49 @@ fn the_run_driver_feeds_observers_what_the_recorder_keeps() {
     );
     assert!(r.series.get(r.series.len()).is_none());
 }
+
+/// The kneed step summary is the compass's: its ZMP range brackets `-u1 / R_n` (Eq. 14) at every
+/// recorded sample of the step (recording every grid point and both sides of each event, the
+/// samples are the points the accumulator saw), and is reached by one of them.
+#[test]
+fn kneed_steps_carry_the_zmp_range_of_their_samples() {
+    let (_, r, _) = fig12_run();
+    let ts = &r.series;
+    for s in &r.steps {
+        let t_end = s.t_start + s.period;
+        let zmps: Vec<f64> = (0..ts.len())
+            .filter(|&i| ts.t[i] >= s.t_start && ts.t[i] <= t_end && ts.r_n[i] > 0.0)
+            // The samples at the step's end include the next step's first point (after the
+            // strike, a new stance foot); the step's own points are those counted for it.
+            .filter(|&i| ts.step[i] == s.index)
+            .map(|i| -ts.u[i][0] / ts.r_n[i])
+            .collect();
+        assert!(zmps.len() > 100, "step {}: {} samples", s.index, zmps.len());
+        let (lo, hi) = zmps
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &z| {
+                (a.min(z), b.max(z))
+            });
+        assert_eq!(s.zmp_range, [lo, hi], "step {}", s.index);
+        assert!(lo < hi, "a torque that changes over the step moves the ZMP");
+    }
+}
+
+/// One fixed-point method for both walkers: the kneed fixed point by the quasi-Newton iteration
+/// agrees with full Newton (a fresh central Jacobian per step, what the kneed biped used before)
+/// to the iteration's tolerance, from the same warm-up guess.
+#[test]
+fn the_quasi_newton_kneed_fixed_point_is_newtons() {
+    let (sc, r, fp) = fig12_run();
+    let pc = poincare_config(sc);
+    let mut x = section_of(&r.steps[3].post_impact);
+    for _ in 0..20 {
+        let f = return_map(&sc.model, &sc.controller, &pc.sim, &x).unwrap().x_next;
+        if (f - x).norm() < pc.tol {
+            break;
+        }
+        let j = jacobian(&sc.model, &sc.controller, &pc.sim, &x, pc.fd_step).unwrap();
+        x += (j - nalgebra::Matrix3::identity()).lu().solve(&(x - f)).unwrap();
+    }
+    assert!((x - fp.x).norm() < 1e-10, "Newton {x} vs quasi-Newton {}", fp.x);
+}

@@ -208,29 +208,6 @@ pub fn run(a: &RunArgs, w: &mut impl Write, mut sc: KneedScenario) -> Result<(),
     Ok(())
 }
 
-/// The warm-up's observer: the last completed step, and the interrupt poll.
-struct LastStep(Option<KneedStepSummary>);
-
-impl RunObserver<KneedModel> for LastStep {
-    fn sample(&mut self, _s: &KneedSample) -> Flow {
-        Flow::Continue
-    }
-    fn event(&mut self, _e: &KneedEvent) -> Flow {
-        Flow::Continue
-    }
-    fn step(&mut self, s: &KneedStepSummary) -> Flow {
-        self.0 = Some(*s);
-        Flow::Continue
-    }
-    fn progress(&mut self, _p: &Progress) -> Flow {
-        if interrupt::interrupted() {
-            Flow::Stop
-        } else {
-            Flow::Continue
-        }
-    }
-}
-
 /// `fixed-point` for a kneed scenario: warm-up from the scenario's start, then Newton on the
 /// post-heel-strike return map; both stop on Ctrl-C within about a millisecond of work.
 ///
@@ -262,22 +239,22 @@ pub fn fixed_point(a: &FixedPointArgs, w: &mut impl Write, mut sc: KneedScenario
         progress_enabled(p.quiet),
         format!("Newton on the return map of `{}`", sc.name),
     );
-    // The warm-up keeps only its last step (bounded memory however many steps are asked for).
-    let mut warm = sc.clone();
-    warm.sim.max_steps = Some(p.warmup);
-    warm.sim.record_every = 0;
-    warm.sim.duration = warm.sim.duration.max(p.warmup as f64 * 2.0);
-    let mut last = LastStep(None);
-    let warmed = kneed::run_observed(&warm.model, &warm.sim, warm.controller, &warm.x0, &mut last);
-    let guess = match warmed {
-        Ok(end) if end.stopped => {
+    // The compass's warm-up: bounded memory however many steps are asked for.
+    let guess = match kneed::warmup_interruptible(
+        &sc.model,
+        sc.controller,
+        &cfg.sim,
+        &sc.x0,
+        p.warmup,
+        &mut interrupt::interrupted,
+    ) {
+        Ok(Some(wu)) => wu.guess,
+        Ok(None) => {
             pb.finish_and_clear();
             return Err(interrupted("the warm-up walk"));
         }
-        Ok(_) => last.0.map(|s| kneed::section_of(&s.post_impact)),
-        Err(_) => None,
-    }
-    .unwrap_or_else(|| kneed::section_of(&sc.x0));
+        Err(_) => kneed::section_of(&sc.x0),
+    };
     let fp = kneed::fixed_point_interruptible(
         &sc.model,
         &sc.controller,

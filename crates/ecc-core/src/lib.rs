@@ -36,6 +36,7 @@ extern crate std;
 pub mod contact;
 pub mod control;
 pub mod error;
+pub mod gains;
 pub mod impact;
 pub mod kneed;
 pub mod math;
@@ -55,6 +56,7 @@ pub mod prelude {
         VirtualGravity,
     };
     pub use crate::error::{ParamError, ParamErrorKind, StateError};
+    pub use crate::gains::{Bounds, GainError, GainSpec, GainTable};
     pub use crate::impact::{heel_strike, heel_strike_impulse, HeelStrike};
     pub use crate::model::compass::CompassModel;
     pub use crate::params::CompassParams;

@@ -183,11 +183,12 @@ fn controller_gains_are_validated() {
         NonFinite,
     );
     assert!(EccZmp::new(0.07, 0.15, -0.05, 0.05, AnkleRule::VirtualTime { t_switch: 0.1 }).is_ok());
-    // Virtual gravity.
-    expect_err(VirtualGravity::new(0.4), "phi", OutOfRange);
-    expect_err(VirtualGravity::new(-0.4), "phi", OutOfRange);
-    expect_err(VirtualGravity::new(nan), "phi", NonFinite);
-    assert_eq!(VirtualGravity::new(0.35).unwrap().phi(), 0.35);
+    // Virtual gravity: the gain is `phi_virtual` (its table name, as in scenario files; `phi`
+    // is the model's real slope).
+    expect_err(VirtualGravity::new(0.4), "phi_virtual", OutOfRange);
+    expect_err(VirtualGravity::new(-0.4), "phi_virtual", OutOfRange);
+    expect_err(VirtualGravity::new(nan), "phi_virtual", NonFinite);
+    assert_eq!(VirtualGravity::new(0.35).unwrap().phi_virtual(), 0.35);
     // Limits.
     expect_err(Limits::new(0.0, 1.0, 1e-6), "u1_max", NotPositive);
     expect_err(Limits::new(1.0, -1.0, 1e-6), "u2_max", NotPositive);

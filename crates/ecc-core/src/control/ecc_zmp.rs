@@ -17,7 +17,8 @@
 //! (`u⁻`) in Eq. 25 instead of `u⁺`, which keeps `u2` continuous as Eq. 24 intends.
 
 use super::{check_state, ControlOutput, Controller, Limits, Status, Surfaces};
-use crate::error::{check_finite, check_positive, ParamError, ParamErrorKind};
+use crate::error::ParamError;
+use crate::gains::{unknown, Bounds, GainError, GainSpec, GainTable, LAMBDA};
 use crate::model::compass::CompassModel;
 use crate::state::CompassState;
 use nalgebra::Vector2;
@@ -32,6 +33,34 @@ pub enum AnkleRule {
     },
     /// Eq. 20: `u⁻` while `lambda <= dtheta1 u⁺` — the switch at Eq. 19 keeps `u2 > 0`.
     Power,
+}
+
+impl AnkleRule {
+    /// The rules' names as in scenario files, in the order of [`AnkleRule::name`].
+    pub const NAMES: [&'static str; 2] = ["power", "virtual_time"];
+
+    /// `power` or `virtual_time`.
+    pub const fn name(&self) -> &'static str {
+        match self {
+            AnkleRule::Power => Self::NAMES[0],
+            AnkleRule::VirtualTime { .. } => Self::NAMES[1],
+        }
+    }
+}
+
+/// The gains of [`EccZmp`] by field.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EccZmpGains {
+    /// `lambda`, J/s.
+    pub lambda: f64,
+    /// `u⁺`, N·m.
+    pub u_plus: f64,
+    /// `u⁻`, N·m.
+    pub u_minus: f64,
+    /// The switching angle `psi`, rad.
+    pub psi: f64,
+    /// When `u⁻` switches to `u⁺` (with `t_switch` for the virtual-time rule).
+    pub rule: AnkleRule,
 }
 
 /// The controller's discrete mode within a step.
@@ -66,6 +95,36 @@ pub struct EccZmp {
 }
 
 impl EccZmp {
+    /// The gain table, in the order of [`Self::new`]'s arguments; `t_switch` (the last) belongs to
+    /// the virtual-time rule only ([`GainTable::gain_specs`] leaves it out under the power rule).
+    pub const GAINS: [GainSpec; 5] = [
+        LAMBDA,
+        GainSpec {
+            name: "u_plus",
+            unit: "N*m",
+            bounds: Bounds::Positive,
+            doc: "ankle torque u+ > 0 after the switch (Eqs. 16-20)",
+        },
+        GainSpec {
+            name: "u_minus",
+            unit: "N*m",
+            bounds: Bounds::Negative,
+            doc: "ankle torque u- < 0 just after impact, ZMP ahead of the ankle (Eqs. 16-20)",
+        },
+        GainSpec {
+            name: "psi",
+            unit: "rad",
+            bounds: Bounds::Finite,
+            doc: "stance angle theta1 = psi of the switch to hip control (Eqs. 21-25)",
+        },
+        GainSpec {
+            name: "t_switch",
+            unit: "s",
+            bounds: Bounds::Positive,
+            doc: "virtual time T of the u- -> u+ switch, ankle_rule = virtual_time (Eq. 16)",
+        },
+    ];
+
     /// `lambda` (J/s), `u_plus > 0`, `u_minus < 0` (N·m), switching angle `psi` (rad), and the
     /// ankle rule.
     ///
@@ -78,21 +137,13 @@ impl EccZmp {
         psi: f64,
         rule: AnkleRule,
     ) -> Result<Self, ParamError> {
-        check_finite("lambda", lambda, "J/s")?;
-        check_positive("u_plus", u_plus, "N*m")?;
-        check_finite("u_minus", u_minus, "N*m")?;
-        if u_minus >= 0.0 {
-            return Err(ParamError {
-                field: "u_minus",
-                kind: ParamErrorKind::OutOfRange,
-                value: u_minus,
-                range: (f64::NEG_INFINITY, 0.0),
-                unit: "N*m",
-            });
-        }
-        check_finite("psi", psi, "rad")?;
+        let [l, up, um, p, ts] = &Self::GAINS;
+        l.check(lambda)?;
+        up.check(u_plus)?;
+        um.check(u_minus)?;
+        p.check(psi)?;
         if let AnkleRule::VirtualTime { t_switch } = rule {
-            check_positive("t_switch", t_switch, "s")?;
+            ts.check(t_switch)?;
         }
         Ok(Self {
             lambda,
@@ -122,9 +173,15 @@ impl EccZmp {
         self.limits = limits;
         self
     }
-    /// `(lambda, u_plus, u_minus, psi, rule)`.
-    pub fn gains(&self) -> (f64, f64, f64, f64, AnkleRule) {
-        (self.lambda, self.u_plus, self.u_minus, self.psi, self.rule)
+    /// The gains by field.
+    pub fn gains(&self) -> EccZmpGains {
+        EccZmpGains {
+            lambda: self.lambda,
+            u_plus: self.u_plus,
+            u_minus: self.u_minus,
+            psi: self.psi,
+            rule: self.rule,
+        }
     }
     /// The output limits.
     pub fn limits(&self) -> Limits {
@@ -166,6 +223,54 @@ impl EccZmp {
         let eta = (self.lambda - x.dtheta[0] * self.ankle_u1()) / (d * d);
         self.eta = if eta.is_finite() { eta } else { 0.0 };
         self.mode = EccZmpMode::Hip;
+    }
+}
+
+impl GainTable for EccZmp {
+    fn law(&self) -> &'static str {
+        "ecc_zmp"
+    }
+    fn gain_specs(&self) -> &'static [GainSpec] {
+        match self.rule {
+            AnkleRule::Power => &Self::GAINS[..4],
+            AnkleRule::VirtualTime { .. } => &Self::GAINS,
+        }
+    }
+    fn get(&self, name: &str) -> Option<f64> {
+        let [l, up, um, p, ts] = &Self::GAINS;
+        match (name, self.rule) {
+            (n, _) if n == l.name => Some(self.lambda),
+            (n, _) if n == up.name => Some(self.u_plus),
+            (n, _) if n == um.name => Some(self.u_minus),
+            (n, _) if n == p.name => Some(self.psi),
+            (n, AnkleRule::VirtualTime { t_switch }) if n == ts.name => Some(t_switch),
+            _ => None,
+        }
+    }
+    fn set<'a>(&mut self, name: &'a str, value: f64) -> Result<(), GainError<'a>> {
+        let [l, up, um, p, ts] = &Self::GAINS;
+        match name {
+            n if n == l.name => self.lambda = l.check(value)?,
+            n if n == up.name => self.u_plus = up.check(value)?,
+            n if n == um.name => self.u_minus = um.check(value)?,
+            n if n == p.name => self.psi = p.check(value)?,
+            n if n == ts.name => match self.rule {
+                AnkleRule::VirtualTime { .. } => {
+                    self.rule = AnkleRule::VirtualTime {
+                        t_switch: ts.check(value)?,
+                    }
+                }
+                AnkleRule::Power => {
+                    return Err(GainError::Inactive {
+                        law: self.law(),
+                        name: ts.name,
+                        why: "applies only with ankle_rule = \"virtual_time\"",
+                    })
+                }
+            },
+            _ => return Err(unknown(self.law(), self.gain_specs(), name)),
+        }
+        Ok(())
     }
 }
 

@@ -32,16 +32,17 @@ pub mod passive;
 pub mod pid;
 pub mod virtual_gravity;
 
-pub use ecc_ratio::EccRatio;
-pub use ecc_zmp::{AnkleRule, EccZmp, EccZmpMode};
-pub use energy_feedback::EnergyFeedback;
-pub use etc::EnergyTracking;
+pub use ecc_ratio::{EccRatio, EccRatioGains};
+pub use ecc_zmp::{AnkleRule, EccZmp, EccZmpGains, EccZmpMode};
+pub use energy_feedback::{EnergyFeedback, EnergyFeedbackGains};
+pub use etc::{EnergyTracking, EnergyTrackingGains};
 pub use follow::{FollowOutput, ModelFollowing};
 pub use passive::Passive;
 pub use pid::{Pid, PidGains, VelocityFilter};
-pub use virtual_gravity::VirtualGravity;
+pub use virtual_gravity::{VirtualGravity, VirtualGravityGains};
 
-use crate::error::{check_positive, ParamError};
+use crate::error::ParamError;
+use crate::gains::{unknown, Bounds, GainError, GainSpec, GainTable};
 use crate::math::abs;
 use crate::model::compass::CompassModel;
 use crate::state::CompassState;
@@ -162,18 +163,65 @@ impl Default for Limits {
 }
 
 impl Limits {
+    /// The limits' table, in the order of [`Self::new`]'s arguments: settings every controller
+    /// but [`Passive`] shares, named as in scenario files.
+    pub const SPECS: [GainSpec; 3] = [
+        GainSpec {
+            name: "u1_max",
+            unit: "N*m",
+            bounds: Bounds::Positive,
+            doc: "largest |u1| (ankle), the output is clamped beyond",
+        },
+        GainSpec {
+            name: "u2_max",
+            unit: "N*m",
+            bounds: Bounds::Positive,
+            doc: "largest |u2| (hip), the output is clamped beyond",
+        },
+        GainSpec {
+            name: "denom_min",
+            unit: "rad/s",
+            bounds: Bounds::Positive,
+            doc: "smallest magnitude a denominator of a law may take",
+        },
+    ];
+
     /// Validated limits.
     ///
     /// # Errors
     /// [`ParamError`] for a non-positive or non-finite field.
     pub fn new(u1_max: f64, u2_max: f64, denom_min: f64) -> Result<Self, ParamError> {
+        let [a, b, d] = &Self::SPECS;
         Ok(Self {
-            u_max: Vector2::new(
-                check_positive("u1_max", u1_max, "N*m")?,
-                check_positive("u2_max", u2_max, "N*m")?,
-            ),
-            denom_min: check_positive("denom_min", denom_min, "rad/s")?,
+            u_max: Vector2::new(a.check(u1_max)?, b.check(u2_max)?),
+            denom_min: d.check(denom_min)?,
         })
+    }
+
+    /// A limit by its [`Self::SPECS`] name.
+    pub fn get(&self, name: &str) -> Option<f64> {
+        let [a, b, d] = &Self::SPECS;
+        match name {
+            n if n == a.name => Some(self.u_max[0]),
+            n if n == b.name => Some(self.u_max[1]),
+            n if n == d.name => Some(self.denom_min),
+            _ => None,
+        }
+    }
+
+    /// Sets a limit by its [`Self::SPECS`] name, its bound checked.
+    ///
+    /// # Errors
+    /// [`GainError::Unknown`] (law `limits`) or [`GainError::Invalid`].
+    pub fn set<'a>(&mut self, name: &'a str, value: f64) -> Result<(), GainError<'a>> {
+        let [a, b, d] = &Self::SPECS;
+        match name {
+            n if n == a.name => self.u_max[0] = a.check(value)?,
+            n if n == b.name => self.u_max[1] = b.check(value)?,
+            n if n == d.name => self.denom_min = d.check(value)?,
+            _ => return Err(unknown("limits", &Self::SPECS, name)),
+        }
+        Ok(())
     }
 
     /// `d` if `denom_min <= |d| <= f64::MAX`, else clamped into that range (sign of `d`, `+` at
@@ -334,17 +382,119 @@ macro_rules! dispatch {
 }
 
 impl AnyController {
+    /// Every law's name as used in scenario files, in the order of the variants.
+    pub const LAWS: [&'static str; 6] = [
+        "passive",
+        "virtual_gravity",
+        "ecc_ratio",
+        "energy_tracking",
+        "energy_feedback",
+        "ecc_zmp",
+    ];
+
     /// The law's name as used in scenario files: `passive`, `virtual_gravity`, `ecc_ratio`,
     /// `energy_tracking`, `energy_feedback`, `ecc_zmp`.
     pub fn name(&self) -> &'static str {
-        match self {
-            AnyController::Passive(_) => "passive",
-            AnyController::VirtualGravity(_) => "virtual_gravity",
-            AnyController::EccRatio(_) => "ecc_ratio",
-            AnyController::EnergyTracking(_) => "energy_tracking",
-            AnyController::EnergyFeedback(_) => "energy_feedback",
-            AnyController::EccZmp(_) => "ecc_zmp",
+        dispatch!(self, c => c.law())
+    }
+
+    /// The full gain table of a law by name (for `ecc_zmp` with `t_switch`, which only its
+    /// virtual-time rule uses); `None` for an unknown law.
+    pub fn law_gains(law: &str) -> Option<&'static [GainSpec]> {
+        Some(match law {
+            "passive" => &[],
+            "virtual_gravity" => &VirtualGravity::GAINS,
+            "ecc_ratio" => &EccRatio::GAINS,
+            "energy_tracking" => &EnergyTracking::GAINS,
+            "energy_feedback" => &EnergyFeedback::GAINS,
+            "ecc_zmp" => &EccZmp::GAINS,
+            _ => return None,
+        })
+    }
+
+    /// The law `law` built from its gains by name: `gain(spec)` gives the value of each gain of
+    /// the law's table (`None`: not given), `ankle_rule` the rule of `ecc_zmp` (`None`: `power`),
+    /// and `limits` the output limits (ignored by `passive`). Every gain the law needs must be
+    /// given; which ones are is the table's business, not the caller's.
+    ///
+    /// # Errors
+    /// [`GainError::UnknownLaw`], [`GainError::UnknownRule`], [`GainError::Missing`] (the first
+    /// gain of the table not given, before any value is checked), [`GainError::Invalid`].
+    pub fn from_gains<'a>(
+        law: &'a str,
+        ankle_rule: Option<&'a str>,
+        mut gain: impl FnMut(&'static GainSpec) -> Option<f64>,
+        limits: Limits,
+    ) -> Result<AnyController, GainError<'a>> {
+        // The law's own `'static` name, for the errors.
+        let (Some(&law), Some(table)) = (Self::LAWS.iter().find(|l| **l == law), Self::law_gains(law)) else {
+            return Err(GainError::UnknownLaw(law));
+        };
+        let rule_name = ankle_rule.unwrap_or(AnkleRule::NAMES[0]);
+        if law == "ecc_zmp" && !AnkleRule::NAMES.contains(&rule_name) {
+            return Err(GainError::UnknownRule(rule_name));
         }
+        // `t_switch`, the table's last entry, belongs to the virtual-time rule only.
+        let needed = match law {
+            "ecc_zmp" if rule_name == AnkleRule::NAMES[0] => &table[..table.len() - 1],
+            _ => table,
+        };
+        let mut v = [0.0; EccZmp::GAINS.len()];
+        for (slot, spec) in v.iter_mut().zip(needed) {
+            *slot = gain(spec).ok_or(GainError::Missing { law, name: spec.name })?;
+        }
+        // The constructors take the gains in table order (each `GAINS` says so).
+        Ok(match law {
+            "passive" => AnyController::Passive(Passive),
+            "virtual_gravity" => {
+                AnyController::VirtualGravity(VirtualGravity::new(v[0])?.with_limits(limits))
+            }
+            "ecc_ratio" => AnyController::EccRatio(EccRatio::new(v[0], v[1])?.with_limits(limits)),
+            "energy_tracking" => {
+                AnyController::EnergyTracking(EnergyTracking::new(v[0], v[1], v[2])?.with_limits(limits))
+            }
+            "energy_feedback" => AnyController::EnergyFeedback(
+                EnergyFeedback::new(v[0], v[1], v[2], v[3])?.with_limits(limits),
+            ),
+            _ => {
+                let rule = if needed.len() == table.len() {
+                    AnkleRule::VirtualTime { t_switch: v[4] }
+                } else {
+                    AnkleRule::Power
+                };
+                AnyController::EccZmp(EccZmp::new(v[0], v[1], v[2], v[3], rule)?.with_limits(limits))
+            }
+        })
+    }
+}
+
+impl GainTable for Passive {
+    fn law(&self) -> &'static str {
+        "passive"
+    }
+    fn gain_specs(&self) -> &'static [GainSpec] {
+        &[]
+    }
+    fn get(&self, _: &str) -> Option<f64> {
+        None
+    }
+    fn set<'a>(&mut self, name: &'a str, _: f64) -> Result<(), GainError<'a>> {
+        Err(unknown(self.law(), &[], name))
+    }
+}
+
+impl GainTable for AnyController {
+    fn law(&self) -> &'static str {
+        dispatch!(self, c => c.law())
+    }
+    fn gain_specs(&self) -> &'static [GainSpec] {
+        dispatch!(self, c => c.gain_specs())
+    }
+    fn get(&self, name: &str) -> Option<f64> {
+        dispatch!(self, c => GainTable::get(c, name))
+    }
+    fn set<'a>(&mut self, name: &'a str, value: f64) -> Result<(), GainError<'a>> {
+        dispatch!(self, c => GainTable::set(c, name, value))
     }
 }
 

@@ -11,7 +11,8 @@
 //! a near-zero denominator or a torque beyond the limits saturates and sets a [`Status`] flag.
 
 use crate::control::{torque_ratio_solution, ControlOutput, Limits, Passive, Status};
-use crate::error::{check_finite, check_non_negative, ParamError};
+use crate::error::ParamError;
+use crate::gains::{unknown, GainError, GainSpec, GainTable, LAMBDA, MU};
 use crate::model::kneed::{KneedModel, KneedState};
 use nalgebra::Vector2;
 
@@ -44,6 +45,15 @@ fn check_state(x: &KneedState, t: f64) -> Result<(), ControlOutput> {
     }
 }
 
+/// The gains of [`KneedEcc`] by field.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KneedEccGains {
+    /// `lambda`, J/s.
+    pub lambda: f64,
+    /// `mu`, the ankle-to-hip torque ratio.
+    pub mu: f64,
+}
+
 /// ECC for the kneed walker with a constant torque ratio `u1 = mu u2` (Eq. 40, second form — the
 /// kneed version of Eq. 28): `S u = lambda / ((mu + 1) dtheta1 - dtheta2) [mu + 1, -1, 0]ᵀ`, so
 /// that `dE/dt = dtheta1 u1 + (dtheta1 - dtheta2) u2 = lambda` in every phase, knee free or locked.
@@ -55,16 +65,28 @@ pub struct KneedEcc {
 }
 
 impl KneedEcc {
+    /// The gain table, in the order of [`Self::new`]'s arguments: the compass ECC's `lambda` and
+    /// `mu` (Eq. 40 is Eq. 28 for the kneed walker).
+    pub const GAINS: [GainSpec; 2] = [LAMBDA, MU];
+
     /// `lambda` (J/s, the energy rate) and `mu >= 0` (ankle-to-hip torque ratio).
     ///
     /// # Errors
     /// [`ParamError`] naming `lambda` or `mu`.
     pub fn new(lambda: f64, mu: f64) -> Result<Self, ParamError> {
+        let [l, m] = &Self::GAINS;
         Ok(Self {
-            lambda: check_finite("lambda", lambda, "J/s")?,
-            mu: check_non_negative("mu", mu, "")?,
+            lambda: l.check(lambda)?,
+            mu: m.check(mu)?,
             limits: Limits::default(),
         })
+    }
+    /// The gains by field.
+    pub fn gains(&self) -> KneedEccGains {
+        KneedEccGains {
+            lambda: self.lambda,
+            mu: self.mu,
+        }
     }
     /// The paper's Fig. 12 gains: `lambda = 5.0` J/s, `mu = 4.0`.
     pub fn fig12() -> Self {
@@ -90,6 +112,33 @@ impl KneedEcc {
     /// The output limits.
     pub fn limits(&self) -> Limits {
         self.limits
+    }
+}
+
+/// The law is `ecc_ratio`, as for the compass: a kneed scenario file says `law = "ecc_ratio"`.
+impl GainTable for KneedEcc {
+    fn law(&self) -> &'static str {
+        "ecc_ratio"
+    }
+    fn gain_specs(&self) -> &'static [GainSpec] {
+        &Self::GAINS
+    }
+    fn get(&self, name: &str) -> Option<f64> {
+        let [l, m] = &Self::GAINS;
+        match name {
+            n if n == l.name => Some(self.lambda),
+            n if n == m.name => Some(self.mu),
+            _ => None,
+        }
+    }
+    fn set<'a>(&mut self, name: &'a str, value: f64) -> Result<(), GainError<'a>> {
+        let [l, m] = &Self::GAINS;
+        match name {
+            n if n == l.name => self.lambda = l.check(value)?,
+            n if n == m.name => self.mu = m.check(value)?,
+            _ => return Err(unknown(self.law(), self.gain_specs(), name)),
+        }
+        Ok(())
     }
 }
 

@@ -29,7 +29,7 @@ pub mod control;
 pub mod impact;
 pub mod locked;
 
-pub use control::{KneedController, KneedEcc};
+pub use control::{KneedController, KneedEcc, KneedEccGains};
 pub use impact::{
     heel_strike, heel_strike_impulse, knee_strike, knee_strike_energy_change, knee_strike_impulse,
     KneeStrike, KneedHeelStrike,

@@ -284,6 +284,34 @@ fn fixed_point_of_an_unknown_scenario_is_an_input_error() {
     assert!(line.contains("`nope`"), "{line}");
 }
 
+/// `sweep --help` lists every gain the sweep can vary, by its gain-table name, and the
+/// controller line of `run` names the gains as the table does.
+#[test]
+fn sweep_help_and_the_controller_line_use_the_gain_table() {
+    let dir = temp_dir("gainhelp");
+    let o = ecc_sim(&dir, &["sweep", "--help"]);
+    let help = stdout(&o);
+    assert!(o.status.success(), "{help}");
+    for law in ecc_core::control::AnyController::LAWS {
+        for s in ecc_core::control::AnyController::law_gains(law).unwrap() {
+            assert!(
+                help.contains(s.name),
+                "`sweep --help` does not name `{}`:\n{help}",
+                s.name
+            );
+        }
+    }
+    let o = ecc_sim(&dir, &["run", "fig5", "--duration", "0.1", "--no-log", "-q"]);
+    let out = stdout(&o);
+    assert!(o.status.success(), "{out}");
+    assert!(
+        out.contains(
+            "controller: ecc_zmp (lambda = 0.07 J/s, u_plus = 0.15 N*m, u_minus = -0.05 N*m, psi = 0.05 rad, ankle_rule = power)"
+        ),
+        "{out}"
+    );
+}
+
 #[test]
 fn sweep_prints_one_row_per_value_and_writes_csv() {
     let dir = temp_dir("sweep");

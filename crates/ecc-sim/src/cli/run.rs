@@ -5,7 +5,7 @@ use super::output::{
     cell, check_distinct_outputs, check_output, csv_num, fmt_float, progress_enabled, SimProgress,
 };
 use super::{interrupt, load_scenario, out, CliError, RunArgs};
-use ecc_core::control::{AnkleRule, AnyController};
+use ecc_core::control::AnyController;
 use ecc_core::model::compass::CompassModel;
 use ecc_sim::log::{LogMeta, LogOptions, McapLogger, SampleRecord};
 use ecc_sim::output::{OutputFile, OutputKind, OutputPath};
@@ -19,31 +19,10 @@ use std::path::PathBuf;
 pub const CSV_HEADER: &str =
     "t,theta1,theta2,dtheta1,dtheta2,u1,u2,E,E_phi,zmp,R_n,R_t,mode,status,step,foot_x,foot_y";
 
-/// The controller and its gains in words (for the header and the log's metadata).
+/// The controller and its gains in words (for the header and the log's metadata), from its
+/// gain table ([`ecc_sim::scenario::any_controller_text`]).
 pub fn controller_text(c: &AnyController) -> String {
-    match c {
-        AnyController::Passive(_) => "passive (zero torque)".into(),
-        AnyController::VirtualGravity(v) => format!("virtual_gravity (phi = {} rad)", v.phi()),
-        AnyController::EccRatio(e) => format!("ecc_ratio (lambda = {} J/s, mu = {})", e.lambda(), e.mu()),
-        AnyController::EnergyTracking(e) => {
-            let (l, mu, es) = e.gains();
-            format!("energy_tracking (lambda_etc = {l}, mu = {mu}, E* = {es} J)")
-        }
-        AnyController::EnergyFeedback(e) => {
-            let (l, mu, z, e0) = e.gains();
-            format!("energy_feedback (lambda = {l} J/s, mu = {mu}, zeta = {z}, E0 = {e0} J)")
-        }
-        AnyController::EccZmp(e) => {
-            let (l, up, um, psi, rule) = e.gains();
-            let rule = match rule {
-                AnkleRule::Power => "power".to_string(),
-                AnkleRule::VirtualTime { t_switch } => format!("virtual_time, t_switch = {t_switch} s"),
-            };
-            format!(
-                "ecc_zmp (lambda = {l} J/s, u+ = {up}, u- = {um} N m, psi = {psi} rad, ankle rule {rule})"
-            )
-        }
-    }
+    ecc_sim::scenario::any_controller_text(c)
 }
 
 /// A file name made from a scenario name: anything but letters, digits, `-`, `_` and `.` becomes
@@ -395,6 +374,7 @@ fn log_meta(sc: &Scenario) -> LogMeta {
     LogMeta::new(sc.name.clone(), controller_text(&sc.controller))
         .with_param("description", &sc.description)
         .with_param("law", sc.controller.name())
+        .with_controller(&sc.controller)
         .with_param("duration_s", sc.sim.duration)
         .with_param("h_s", sc.sim.h)
         .with_param("record_every", sc.sim.record_every)

@@ -9,6 +9,8 @@ use super::schema::{
 use crate::record::{
     EventKind, FallReason, Outcome, SimErrorKind, SimResult, StepEvent, StepSummary, TimeSeries,
 };
+use ecc_core::control::{AnyController, Limits};
+use ecc_core::gains::GainTable;
 use ecc_core::model::compass::CompassModel;
 use ecc_core::params::CompassParams;
 use ecc_core::state::CompassState;
@@ -45,6 +47,38 @@ impl LogMeta {
     pub fn with_param(mut self, key: impl Into<String>, value: impl core::fmt::Display) -> Self {
         self.params.push((key.into(), value.to_string()));
         self
+    }
+
+    /// Adds every gain of `ctrl` under its gain-table name (`lambda`, `mu`, ...), the names
+    /// scenario files use.
+    pub fn with_gains(mut self, ctrl: &impl GainTable) -> Self {
+        for (spec, v) in ctrl.gain_values() {
+            self = self.with_param(spec.name, v);
+        }
+        self
+    }
+
+    /// Adds the output limits under their table names (`u1_max`, `u2_max`, `denom_min`).
+    pub fn with_limits(mut self, limits: &Limits) -> Self {
+        for spec in &Limits::SPECS {
+            if let Some(v) = limits.get(spec.name) {
+                self = self.with_param(spec.name, v);
+            }
+        }
+        self
+    }
+
+    /// [`Self::with_gains`] of a compass controller, with `ankle_rule` for `ecc_zmp` and the
+    /// limits for every law but `passive` (which has none).
+    pub fn with_controller(self, ctrl: &AnyController) -> Self {
+        let meta = self.with_gains(ctrl);
+        match ctrl {
+            AnyController::Passive(_) => meta,
+            AnyController::EccZmp(z) => meta
+                .with_param("ankle_rule", z.gains().rule.name())
+                .with_limits(&ctrl.limits()),
+            _ => meta.with_limits(&ctrl.limits()),
+        }
     }
 }
 

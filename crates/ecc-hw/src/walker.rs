@@ -604,6 +604,10 @@ impl Walker {
     pub fn model(&self) -> &CompassModel {
         self.follow.model()
     }
+    /// The controller driving the VIM (ECC with ZMP manipulation), with its gains.
+    pub fn controller(&self) -> &EccZmp {
+        self.follow.controller()
+    }
     /// The standing leg.
     pub fn stance(&self) -> Leg {
         self.stance

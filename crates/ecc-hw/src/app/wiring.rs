@@ -36,15 +36,14 @@ pub(super) fn run(
         duration,
     } = plan;
     let w = &walker_config;
+    // The gains as the walker holds them, under their gain-table names (as in scenario files).
+    let ctrl = *walker.controller();
     // The walker's sole and torque limits; on the virtual robot its feet too.
     let meta = |bus: &str, robot: Option<&VirtualRobotConfig>| {
         let t = w.safety.torque_max;
         let meta = LogMeta::new("fig8", "VIM model following of ECC with ZMP (Eqs. 16-25, 29-30)")
             .with_param("bus", bus)
-            .with_param("lambda", w.lambda)
-            .with_param("u_plus", w.u_plus)
-            .with_param("u_minus", w.u_minus)
-            .with_param("psi", w.psi)
+            .with_gains(&ctrl)
             .with_param("duration", duration)
             .with_param("sole.heel", w.sole.heel)
             .with_param("sole.toe", w.sole.toe)

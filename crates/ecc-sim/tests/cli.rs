@@ -366,7 +366,8 @@ fn help_documents_that_a_fall_exits_zero() {
 }
 
 /// The kneed walker through the same commands: `run fig12` walks Fig. 11's sequence and writes
-/// its log, `fixed-point fig12` reports a stable cycle, `sweep fig12` is refused clearly.
+/// its log, `fixed-point fig12` reports a stable cycle in the compass's report, and `sweep fig12`
+/// follows it over a kneed gain (an unknown parameter is an input error naming it).
 #[test]
 fn fig12_runs_and_has_a_stable_fixed_point() {
     let dir = temp_dir("fig12");
@@ -380,9 +381,94 @@ fn fig12_runs_and_has_a_stable_fixed_point() {
     let out = stdout(&o);
     assert!(out.contains("verdict: stable"), "{out}");
     assert!(out.contains("period    = 0.810"), "{out}");
+    // Three angles in the post-impact state, the swing knee straight: theta3+ = theta2+.
+    let line = out
+        .lines()
+        .find(|l| l.trim_start().starts_with("theta+"))
+        .unwrap();
+    let angles: Vec<&str> = line
+        .split('[')
+        .nth(1)
+        .unwrap()
+        .split(']')
+        .next()
+        .unwrap()
+        .split(", ")
+        .collect();
+    assert_eq!(angles.len(), 3, "{line}");
+    assert_eq!(angles[1], angles[2], "{line}");
+    let fp_period = out
+        .lines()
+        .find(|l| l.contains("period    ="))
+        .unwrap()
+        .to_owned();
+
     let err = expect_input_error(&ecc_sim(
         &dir,
         &["sweep", "fig12", "--param", "zeta", "--from", "0", "--to", "1"],
     ));
-    assert!(err.contains("kneed scenario"), "{err}");
+    assert!(err.contains("zeta"), "{err}");
+    let o = ecc_sim(
+        &dir,
+        &[
+            "sweep",
+            "fig12",
+            "--param",
+            "lambda",
+            "--from",
+            "4.5",
+            "--to",
+            "5.5",
+            "--steps",
+            "3",
+            "--csv",
+            "sweep.csv",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains("3 of 3 values with a fixed point"), "{out}");
+    // The middle value is fig12's own lambda: its row is the fixed point's period.
+    let period: f64 = fp_period
+        .split('=')
+        .nth(1)
+        .unwrap()
+        .trim()
+        .trim_end_matches(" s")
+        .parse()
+        .unwrap();
+    let mid = out
+        .lines()
+        .find(|l| l.trim_start().starts_with("5.0000"))
+        .unwrap();
+    let row_period: f64 = mid.split_whitespace().nth(3).unwrap().parse().unwrap();
+    assert!((row_period - period).abs() <= 1e-5, "{mid} vs {period}");
+    let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 4, "{csv}");
+}
+
+/// A kneed scenario file goes through the commands as `fig12` does: the file that writes fig12
+/// out has fig12's fixed point, line for line after the scenario's own name.
+#[test]
+fn a_kneed_scenario_file_is_a_scenario_like_any_other() {
+    let dir = temp_dir("kneed-file");
+    let file = dir.join("kneed.toml");
+    std::fs::write(
+        &file,
+        "name = \"my-kneed\"\n[model]\npreset = \"table2\"\n[controller]\nlaw = \"ecc_ratio\"\nlambda = 5.0\nmu = 4.0\n\
+         [initial]\ntheta = [-0.25, 0.25, 0.25]\ndtheta = [1.0, 0.5, 0.5]\n[sim]\nduration = 10.0\n",
+    )
+    .unwrap();
+    let path = file.to_str().unwrap();
+    let from_file = ecc_sim(&dir, &["fixed-point", path, "--quiet"]);
+    assert!(from_file.status.success(), "{}", stderr(&from_file));
+    let builtin = ecc_sim(&dir, &["fixed-point", "fig12", "--quiet"]);
+    let body = |o: &std::process::Output| -> Vec<String> {
+        stdout(o).lines().skip(1).map(str::to_owned).collect()
+    };
+    assert_eq!(body(&from_file), body(&builtin));
+    assert!(stdout(&from_file).starts_with("scenario:   my-kneed"));
+    let o = ecc_sim(&dir, &["run", path, "--duration", "2", "--no-log"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("outcome: walking (2 steps)"), "{}", stdout(&o));
 }

@@ -905,6 +905,17 @@ fn sigint_stops_the_kneed_fixed_point_warm_up() {
         err.trim_end(),
         "ecc-sim: interrupted by Ctrl-C (SIGINT): stopped during the warm-up walk; nothing was written"
     );
-    assert!(out.stdout.is_empty());
+    // As for a compass scenario: the report's head (scenario, controller, section), and nothing of
+    // a result.
+    let head: Vec<String> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(str::to_owned)
+        .collect();
+    assert_eq!(head.len(), 3, "{head:?}");
+    assert!(head[0].starts_with("scenario:   fig12") && head[1].starts_with("controller: kneed ECC"));
+    assert!(
+        head[2].starts_with("section:    x = [theta2+ - theta1+"),
+        "{head:?}"
+    );
     assert!(files_in(&dir).is_empty());
 }

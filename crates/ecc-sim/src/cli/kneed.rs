@@ -1,38 +1,20 @@
-//! `ecc-sim run fig12` and `ecc-sim fixed-point fig12`: the kneed biped (paper §6) through the
-//! same commands as the compass scenarios. Its phase machine, run driver, reports and log writer
-//! live in [`ecc_sim::kneed`]; this module maps the command-line options onto them and streams a
-//! run to its outputs as the compass `run` does (bounded memory, interrupts answered within
-//! milliseconds, nothing left behind).
+//! `ecc-sim run` for a kneed scenario (`fig12` or a kneed scenario file): the kneed biped (paper
+//! §6) streamed to its outputs as the compass `run` does (bounded memory, interrupts answered
+//! within milliseconds, nothing left behind), with its own step table and log channels.
+//! `fixed-point` and `sweep` are the compass's commands ([`super::limit_cycle`], over
+//! [`super::walker::CliScenario`]).
 
 use std::io::Write;
 use std::path::PathBuf;
 
-use super::limit_cycle::{check_warmup, interrupted, option_error};
-use super::output::{
-    check_distinct_outputs, check_output, fmt_float, progress_enabled, spinner, SimProgress,
-};
+use super::output::{check_distinct_outputs, check_output, progress_enabled, SimProgress};
 use super::run::{interrupted_run, Stopped};
-use super::{interrupt, CliError, FixedPointArgs, RunArgs};
+use super::{interrupt, CliError, RunArgs};
 use ecc_core::model::kneed::KneedModel;
-use ecc_sim::kneed::{
-    self, KneedEvent, KneedLog, KneedMapError, KneedSample, KneedScenario, KneedStepSummary,
-};
+use ecc_sim::kneed::{self, KneedEvent, KneedLog, KneedSample, KneedScenario, KneedStepSummary};
 use ecc_sim::log::LogOptions;
 use ecc_sim::output::OutputFile;
 use ecc_sim::run::{Flow, Progress, RunObserver};
-
-fn configure(sc: &mut KneedScenario, duration: Option<f64>, h: Option<f64>) -> Result<(), CliError> {
-    if let Some(d) = duration {
-        sc.sim.duration = d;
-    }
-    if let Some(h) = h {
-        sc.sim.h = h;
-    }
-    sc.sim.validate().map_err(|err| CliError::Param {
-        context: "option",
-        err,
-    })
-}
 
 fn stdout_error(e: std::io::Error) -> CliError {
     CliError::Output {
@@ -114,7 +96,7 @@ impl<W: Write> RunObserver<KneedModel> for Streams<'_, W> {
 /// # Errors
 /// Bad options or outputs, an invalid configuration, a failed write, an interrupt.
 pub fn run(a: &RunArgs, w: &mut impl Write, mut sc: KneedScenario) -> Result<(), CliError> {
-    configure(&mut sc, a.duration, a.h)?;
+    super::run::configure_sim(a, &mut sc.sim)?;
     let log_path = (!a.no_log).then(|| {
         a.out
             .clone()
@@ -206,69 +188,4 @@ pub fn run(a: &RunArgs, w: &mut impl Write, mut sc: KneedScenario) -> Result<(),
         writeln!(w, "wrote {}", o.path().display()).map_err(stdout_error)?;
     }
     Ok(())
-}
-
-/// `fixed-point` for a kneed scenario: warm-up from the scenario's start, then Newton on the
-/// post-heel-strike return map; both stop on Ctrl-C within about a millisecond of work.
-///
-/// # Errors
-/// Bad options, an interrupt, or [`CliError::KneedNoFixedPoint`] when the map fails or Newton
-/// does not converge.
-pub fn fixed_point(a: &FixedPointArgs, w: &mut impl Write, mut sc: KneedScenario) -> Result<(), CliError> {
-    let p = &a.poincare;
-    configure(&mut sc, None, p.h)?;
-    check_warmup(p.warmup)?;
-    let mut cfg = kneed::poincare_config(&sc);
-    if !(p.fd_step.is_finite() && p.fd_step > 0.0 && p.fd_step < 0.1) {
-        return Err(option_error(
-            "--fd-step",
-            format!("{} must lie in (0, 0.1)", fmt_float(p.fd_step)),
-        ));
-    }
-    if !(p.tol.is_finite() && p.tol > 0.0) {
-        return Err(option_error(
-            "--tol",
-            format!("{} must be a positive number", fmt_float(p.tol)),
-        ));
-    }
-    let gait = super::limit_cycle::gait_criteria(p)?;
-    cfg.fd_step = p.fd_step;
-    cfg.tol = p.tol;
-    cfg.max_iter = p.max_iter;
-    let pb = spinner(
-        progress_enabled(p.quiet),
-        format!("Newton on the return map of `{}`", sc.name),
-    );
-    // The compass's warm-up: bounded memory however many steps are asked for.
-    let guess = match kneed::warmup_interruptible(
-        &sc.model,
-        sc.controller,
-        &cfg.sim,
-        &sc.x0,
-        p.warmup,
-        &mut interrupt::interrupted,
-    ) {
-        Ok(Some(wu)) => wu.guess,
-        Ok(None) => {
-            pb.finish_and_clear();
-            return Err(interrupted("the warm-up walk"));
-        }
-        Err(_) => kneed::section_of(&sc.x0),
-    };
-    let fp = kneed::fixed_point_interruptible(
-        &sc.model,
-        &sc.controller,
-        &cfg,
-        &guess,
-        &mut interrupt::interrupted,
-    );
-    pb.finish_and_clear();
-    if fp == Err(KneedMapError::Interrupted) {
-        return Err(interrupted("Newton's iteration"));
-    }
-    let fp = fp.map_err(|err| CliError::KneedNoFixedPoint {
-        scenario: sc.name.clone(),
-        err,
-    })?;
-    kneed::write_fixed_point_report_with(w, &sc, &fp, &gait).map_err(stdout_error)
 }

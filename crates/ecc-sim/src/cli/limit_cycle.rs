@@ -8,14 +8,15 @@
 //! fails, so that the branch followed is the one of the first value.
 
 use super::output::{bar, cell, check_output, csv_num, fmt_float, progress_enabled, spinner, write_output};
-use super::run::{controller_text, print_identity};
-use super::{interrupt, load_scenario, out, CliError, FixedPointArgs, PoincareArgs, SweepArgs};
+use super::walker::{CliScenario, StateOf};
+use super::{interrupt, load_any, out, CliError, FixedPointArgs, PoincareArgs, SweepArgs};
 use ecc_core::error::ParamError;
 use ecc_sim::poincare::{
-    self, state_from_section, FixedPoint, GaitCriteria, MapError, PoincareConfig, SectionPoint, Warmup,
+    self, FixedPoint, GaitCriteria, MapError, MapErrorOf, PoincareConfig, SectionPoint, Warmup,
     RETURN_TIME_LIMIT,
 };
-use ecc_sim::scenario::{Scenario, ScenarioError};
+use ecc_sim::scenario::{AnyScenario, ScenarioError};
+use ecc_sim::walker::WalkerModel;
 use ecc_sim::SimConfig;
 use std::io::Write;
 
@@ -28,13 +29,13 @@ pub(super) fn option_error(option: &'static str, message: impl Into<String>) -> 
 
 /// The Poincaré settings for a scenario: its integrator and fall settings, the options' Newton
 /// settings.
-fn poincare_config(sc: &Scenario, a: &PoincareArgs) -> Result<PoincareConfig, CliError> {
+fn poincare_config<S: CliScenario>(sc: &S, a: &PoincareArgs) -> Result<PoincareConfig, CliError> {
     let sim = SimConfig {
-        h: a.h.unwrap_or(sc.sim.h),
+        h: a.h.unwrap_or(sc.sim().h),
         duration: RETURN_TIME_LIMIT,
         max_steps: None,
         record_every: 0,
-        ..sc.sim
+        ..*sc.sim()
     };
     sim.validate().map_err(|err| CliError::Param {
         context: if err.field == "h" && a.h.is_some() {
@@ -113,13 +114,17 @@ pub(super) fn interrupted(what: &str) -> CliError {
 }
 
 /// The warm-up as the CLI reports it: [`poincare::warmup_interruptible`] with its error mapped.
-fn warmup(sc: &Scenario, cfg: &PoincareConfig, n: u32) -> Result<Warmup, CliError> {
+fn warmup<S: CliScenario>(
+    sc: &S,
+    cfg: &PoincareConfig,
+    n: u32,
+) -> Result<Warmup<<S::Model as WalkerModel>::Outcome>, CliError> {
     check_warmup(n)?;
     poincare::warmup_interruptible(
-        &sc.model,
-        sc.controller,
+        sc.model(),
+        sc.controller().clone(),
         &cfg.sim,
-        &sc.x0,
+        sc.x0(),
         n,
         &mut interrupt::interrupted,
     )
@@ -134,35 +139,40 @@ fn fmt_vec(x: &SectionPoint) -> String {
     format!("[{:.6}, {:.6}, {:.6}]", x[0], x[1], x[2])
 }
 
-/// `ecc-sim fixed-point`.
+/// The scenario's name, description and controller (the first lines of every report).
+fn print_identity<S: CliScenario>(w: &mut impl Write, sc: &S) {
+    let desc = if sc.description().is_empty() {
+        String::new()
+    } else {
+        format!(" — {}", sc.description())
+    };
+    out!(w, "scenario:   {}{}", sc.name(), desc);
+    out!(w, "controller: {}", sc.controller_line());
+}
+
+/// `ecc-sim fixed-point`, for a scenario of either walker.
 pub fn fixed_point(a: &FixedPointArgs, w: &mut impl Write) -> Result<(), CliError> {
-    if let Some(sc) = ecc_sim::kneed::KneedScenario::named(&a.scenario) {
-        return super::kneed::fixed_point(a, w, sc);
+    match load_any(&a.scenario)? {
+        AnyScenario::Compass(sc) => fixed_point_of(a, w, &sc),
+        AnyScenario::Kneed(sc) => fixed_point_of(a, w, &sc),
     }
-    let sc = load_scenario(&a.scenario)?;
-    let cfg = poincare_config(&sc, &a.poincare)?;
+}
+
+fn fixed_point_of<S: CliScenario>(a: &FixedPointArgs, w: &mut impl Write, sc: &S) -> Result<(), CliError> {
+    let cfg = poincare_config(sc, &a.poincare)?;
     check_warmup(a.poincare.warmup)?;
+    print_identity(w, sc);
     out!(
         w,
-        "scenario:   {}{}",
-        sc.name,
-        if sc.description.is_empty() {
-            String::new()
-        } else {
-            format!(" — {}", sc.description)
-        }
-    );
-    out!(w, "controller: {}", controller_text(&sc.controller));
-    out!(
-        w,
-        "section:    x = [theta2+ - theta1+, dtheta1+, dtheta2+] just after heel strike (Eq. 36)"
+        "section:    x = [theta2+ - theta1+, dtheta1+, dtheta2+] just after heel strike (Eq. 36){}",
+        sc.section_note()
     );
 
     let pb = spinner(
         progress_enabled(a.poincare.quiet),
-        format!("Newton on the return map of `{}`", sc.name),
+        format!("Newton on the return map of `{}`", sc.name()),
     );
-    let wu = warmup(&sc, &cfg, a.poincare.warmup)?;
+    let wu = warmup(sc, &cfg, a.poincare.warmup)?;
     out!(
         w,
         "guess:      x = {} after {} of {} warm-up steps from x0 ({})",
@@ -172,26 +182,29 @@ pub fn fixed_point(a: &FixedPointArgs, w: &mut impl Write) -> Result<(), CliErro
         wu.outcome
     );
     let fp = poincare::fixed_point_interruptible(
-        &sc.model,
-        &sc.controller,
+        sc.model(),
+        sc.controller(),
         &cfg,
         &wu.guess,
         &mut interrupt::interrupted,
     );
     pb.finish_and_clear();
-    if fp == Err(MapError::Interrupted) {
-        return Err(interrupted("Newton's iteration"));
-    }
-    let fp = fp.map_err(|err| CliError::NoFixedPoint {
-        scenario: sc.name.clone(),
-        err,
-    })?;
-    print_fixed_point(w, &sc, &fp, &gait_criteria(&a.poincare)?);
+    let fp = match fp {
+        Ok(fp) => fp,
+        Err(MapError::Interrupted) => return Err(interrupted("Newton's iteration")),
+        Err(err) => {
+            return Err(CliError::NoFixedPoint {
+                scenario: sc.name().to_owned(),
+                err: err.to_string(),
+            })
+        }
+    };
+    print_fixed_point(w, sc, &fp, &gait_criteria(&a.poincare)?);
     Ok(())
 }
 
-fn print_fixed_point(w: &mut impl Write, sc: &Scenario, fp: &FixedPoint, gait: &GaitCriteria) {
-    let x = state_from_section(&sc.model, &fp.x);
+fn print_fixed_point<S: CliScenario>(w: &mut impl Write, sc: &S, fp: &FixedPoint, gait: &GaitCriteria) {
+    let x: StateOf<S> = sc.model().state_from_section(&fp.x);
     out!(w, "");
     out!(
         w,
@@ -200,23 +213,11 @@ fn print_fixed_point(w: &mut impl Write, sc: &Scenario, fp: &FixedPoint, gait: &
         fp.residual
     );
     out!(w, "  x*        = {}", fmt_vec(&fp.x));
-    out!(
-        w,
-        "  theta+    = [{:.6}, {:.6}] rad, dtheta+ = [{:.6}, {:.6}] rad/s, alpha = {:.6} rad",
-        x.theta[0],
-        x.theta[1],
-        x.dtheta[0],
-        x.dtheta[1],
-        0.5 * fp.x[0]
-    );
+    out!(w, "  {}", sc.state_line(&x));
     out!(w, "  period    = {:.6} s", fp.period);
     out!(w, "  length    = {:.6} m", fp.length);
     out!(w, "  speed     = {:.6} m/s", fp.speed);
-    out!(
-        w,
-        "  E+        = {:.6} J (just after impact)",
-        sc.model.energy(&x)
-    );
+    out!(w, "  E+        = {:.6} J (just after impact)", sc.energy(&x));
     out!(w, "");
     out!(
         w,
@@ -268,23 +269,20 @@ fn print_fixed_point(w: &mut impl Write, sc: &Scenario, fp: &FixedPoint, gait: &
 }
 
 /// One row of a sweep.
-struct Row {
+struct Row<E> {
     value: f64,
-    result: Result<(FixedPoint, f64), MapError>,
+    result: Result<(FixedPoint, f64), E>,
 }
 
-/// `ecc-sim sweep`.
+/// `ecc-sim sweep`, for a scenario of either walker.
 pub fn sweep(a: &SweepArgs, w: &mut impl Write) -> Result<(), CliError> {
-    if ecc_sim::kneed::KneedScenario::named(&a.scenario).is_some() {
-        return Err(option_error(
-            "sweep",
-            format!(
-                "`{}` is a kneed scenario; sweeps are available for the compass scenarios only",
-                a.scenario
-            ),
-        ));
+    match load_any(&a.scenario)? {
+        AnyScenario::Compass(sc) => sweep_of(a, w, &sc),
+        AnyScenario::Kneed(sc) => sweep_of(a, w, &sc),
     }
-    let base = load_scenario(&a.scenario)?;
+}
+
+fn sweep_of<S: CliScenario>(a: &SweepArgs, w: &mut impl Write, base: &S) -> Result<(), CliError> {
     check_warmup(a.poincare.warmup)?;
     let gait = gait_criteria(&a.poincare)?;
     if a.steps == 0 {
@@ -334,7 +332,7 @@ pub fn sweep(a: &SweepArgs, w: &mut impl Write) -> Result<(), CliError> {
         .collect::<Result<Vec<_>, _>>()?;
     let csv_out = a.csv.as_deref().map(check_output).transpose()?;
 
-    print_identity(w, &base);
+    print_identity(w, base);
     out!(
         w,
         "sweep:      {} from {} to {} ({} values); Newton from the previous fixed point",
@@ -373,14 +371,14 @@ pub fn sweep(a: &SweepArgs, w: &mut impl Write) -> Result<(), CliError> {
         values.len() as u64,
         format!("sweep {}", a.param),
     );
-    let mut rows = Vec::with_capacity(values.len());
+    let mut rows: Vec<Row<MapErrorOf<S::Model>>> = Vec::with_capacity(values.len());
     let mut prev: Option<SectionPoint> = None;
     for ((&value, sc), cfg) in values.iter().zip(&scenarios).zip(&cfgs) {
         let result = poincare::continued_fixed_point_interruptible(
-            &sc.model,
-            &sc.controller,
+            sc.model(),
+            sc.controller(),
             cfg,
-            &sc.x0,
+            sc.x0(),
             prev.as_ref(),
             a.poincare.warmup,
             &mut interrupt::interrupted,
@@ -400,7 +398,7 @@ pub fn sweep(a: &SweepArgs, w: &mut impl Write) -> Result<(), CliError> {
             )));
         }
         let result = result.map(|fp| {
-            let e = sc.model.energy(&state_from_section(&sc.model, &fp.x));
+            let e = sc.energy(&sc.model().state_from_section(&fp.x));
             (fp, e)
         });
         if let Ok((fp, _)) = &result {
@@ -456,7 +454,7 @@ pub fn sweep(a: &SweepArgs, w: &mut impl Write) -> Result<(), CliError> {
     Ok(())
 }
 
-fn print_row(w: &mut impl Write, r: &Row, gait: &GaitCriteria) {
+fn print_row<E: std::fmt::Display>(w: &mut impl Write, r: &Row<E>, gait: &GaitCriteria) {
     match &r.result {
         Ok((fp, e)) => out!(
             w,

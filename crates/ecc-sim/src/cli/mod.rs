@@ -16,12 +16,12 @@ mod kneed;
 mod limit_cycle;
 mod output;
 mod run;
+mod walker;
 
 use clap::{Args, Parser, Subcommand};
 use ecc_core::error::ParamError;
 use ecc_sim::log::LogError;
-use ecc_sim::poincare::MapError;
-use ecc_sim::scenario::{Scenario, ScenarioError, NAMED};
+use ecc_sim::scenario::{AnyScenario, Scenario, ScenarioError, NAMED};
 use std::fmt;
 use std::io::Write;
 use std::path::PathBuf;
@@ -209,15 +209,8 @@ pub enum CliError {
     NoFixedPoint {
         /// The scenario.
         scenario: String,
-        /// Why.
-        err: MapError,
-    },
-    /// The kneed walker's return map failed or Newton did not converge.
-    KneedNoFixedPoint {
-        /// The scenario.
-        scenario: String,
-        /// Why.
-        err: ecc_sim::kneed::KneedMapError,
+        /// Why, in words (the walker's [`ecc_sim::poincare::MapError`]).
+        err: String,
     },
 }
 
@@ -225,7 +218,7 @@ impl CliError {
     /// The process exit code for this error.
     pub fn exit_code(&self) -> u8 {
         match self {
-            CliError::NoFixedPoint { .. } | CliError::KneedNoFixedPoint { .. } => 1,
+            CliError::NoFixedPoint { .. } => 1,
             CliError::Interrupted { signal, .. } => signal.exit_code(),
             _ => 2,
         }
@@ -273,19 +266,8 @@ impl fmt::Display for CliError {
             CliError::Interrupted { signal, message } => {
                 write!(f, "interrupted by {}: {message}", signal.describe())
             }
-            CliError::KneedNoFixedPoint { scenario, err } => {
-                write!(
-                    f,
-                    "no fixed point for `{scenario}`: {}",
-                    one_line(&err.to_string())
-                )
-            }
             CliError::NoFixedPoint { scenario, err } => {
-                write!(
-                    f,
-                    "no fixed point for `{scenario}`: {}",
-                    one_line(&err.to_string())
-                )
+                write!(f, "no fixed point for `{scenario}`: {}", one_line(err))
             }
         }
     }
@@ -313,9 +295,10 @@ impl From<LogError> for CliError {
     }
 }
 
-/// Loads a scenario by name or path.
-pub fn load_scenario(name_or_path: &str) -> Result<Scenario, CliError> {
-    Scenario::load(name_or_path).map_err(|err| CliError::Scenario {
+/// A built-in scenario of either walker or a scenario file of either walker
+/// ([`AnyScenario::load`]).
+pub fn load_any(name_or_path: &str) -> Result<AnyScenario, CliError> {
+    AnyScenario::load(name_or_path).map_err(|err| CliError::Scenario {
         arg: name_or_path.into(),
         err,
     })

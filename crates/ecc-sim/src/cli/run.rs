@@ -2,14 +2,15 @@
 //! log and optionally the time series as CSV.
 
 use super::output::{cell, check_distinct_outputs, check_output, fmt_float, progress_enabled, SimProgress};
-use super::{interrupt, load_scenario, out, CliError, RunArgs};
+use super::{interrupt, load_any, out, CliError, RunArgs};
 use ecc_core::control::AnyController;
 use ecc_core::model::compass::CompassModel;
 use ecc_sim::log::{LogMeta, LogOptions, McapLogger, SampleRecord};
 use ecc_sim::output::{OutputFile, OutputKind, OutputPath};
 use ecc_sim::record::{CsvRow, StepEvent, StepSummary};
 use ecc_sim::run::{run_observed, Flow, Progress, RunEnd, RunObserver, Sample};
-use ecc_sim::scenario::Scenario;
+use ecc_sim::scenario::{AnyScenario, Scenario};
+use ecc_sim::SimConfig;
 use std::io::{self, Write};
 use std::path::PathBuf;
 
@@ -42,31 +43,30 @@ fn file_stem_of(name: &str) -> String {
     }
 }
 
-/// The scenario with the command-line overrides applied and checked.
-fn configured(a: &RunArgs) -> Result<Scenario, CliError> {
-    let mut sc = load_scenario(&a.scenario)?;
+/// The command-line overrides applied to a scenario's integrator settings (of either walker),
+/// and checked.
+pub(super) fn configure_sim(a: &RunArgs, sim: &mut SimConfig) -> Result<(), CliError> {
     if let Some(d) = a.duration {
-        sc.sim.duration = d;
+        sim.duration = d;
     }
     if let Some(h) = a.h {
-        sc.sim.h = h;
+        sim.h = h;
     }
-    if sc.sim.record_every == 0 && (!a.no_log || a.csv.is_some()) {
-        sc.sim.record_every = 1;
+    if sim.record_every == 0 && (!a.no_log || a.csv.is_some()) {
+        sim.record_every = 1;
     }
     if a.no_log && a.csv.is_none() {
         // Nothing consumes the time series: the per-step summaries do not need it.
-        sc.sim.record_every = 0;
+        sim.record_every = 0;
     }
-    sc.sim.validate().map_err(|err| {
+    sim.validate().map_err(|err| {
         let option = match err.field {
             "duration" if a.duration.is_some() => "option `--duration`",
             "h" if a.h.is_some() => "option `--h`",
             _ => "simulation settings",
         };
         CliError::Param { context: option, err }
-    })?;
-    Ok(sc)
+    })
 }
 
 /// What `run` streams to while simulating: the MCAP log, the CSV rows, the per-step table on
@@ -141,10 +141,11 @@ impl<W: Write> RunObserver for Streams<'_, W> {
 
 /// `ecc-sim run`.
 pub fn run(a: &RunArgs, w: &mut impl Write) -> Result<(), CliError> {
-    if let Some(sc) = ecc_sim::kneed::KneedScenario::named(&a.scenario) {
-        return super::kneed::run(a, w, sc);
-    }
-    let sc = configured(a)?;
+    let mut sc = match load_any(&a.scenario)? {
+        AnyScenario::Kneed(k) => return super::kneed::run(a, w, k),
+        AnyScenario::Compass(sc) => sc,
+    };
+    configure_sim(a, &mut sc.sim)?;
     let log_path: Option<PathBuf> = if a.no_log {
         None
     } else {

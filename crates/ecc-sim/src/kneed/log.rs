@@ -9,7 +9,7 @@ use crate::log::schema::{
 use crate::log::{LogError, LogMeta, LogOptions, McapLogger, WORLD_FRAME};
 use crate::output::{OutputFile, OutputPath};
 use crate::run::{Flow, Progress, RunObserver};
-use ecc_core::model::kneed::{KneedModel, KneedState};
+use ecc_core::model::kneed::{KneedModel, KneedParams, KneedState};
 use nalgebra::{Vector2, Vector3};
 use serde_json::{json, Value};
 use std::collections::VecDeque;
@@ -113,27 +113,17 @@ fn state_json(x: &KneedState) -> Value {
 /// `/kneed/outcome` message and an `ecc.result` metadata record).
 pub fn log_meta(sc: &KneedScenario) -> LogMeta {
     let p = sc.model.params();
-    LogMeta::new(
-        sc.name.clone(),
-        format!(
-            "ECC with torque ratio (Eq. 40), lambda = {} J/s, mu = {}, active knee lock",
-            sc.controller.lambda(),
-            sc.controller.mu()
-        ),
-    )
-    .with_param("description", &sc.description)
-    .with_param("model", "kneed (Table 2)")
-    .with_param("m_h", p.m_h)
-    .with_param("m2", p.m2)
-    .with_param("m3", p.m3)
-    .with_param("a2", p.a2)
-    .with_param("b2", p.b2)
-    .with_param("a3", p.a3)
-    .with_param("b3", p.b3)
-    .with_param("g", p.g)
-    .with_param("phi", p.phi)
-    .with_param("duration_s", sc.sim.duration)
-    .with_param("h_s", sc.sim.h)
+    // Every Table 2 parameter by its `ParamSpec` name, as the compass's log lists Table 1's.
+    let meta = LogMeta::new(sc.name.clone(), super::output::controller_text(&sc.controller))
+        .with_gains(&sc.controller)
+        .with_param("description", &sc.description)
+        .with_param("model", "kneed (Table 2)");
+    KneedParams::SPECS
+        .iter()
+        .filter_map(|s| p.get(s.name).map(|v| (s.name, v)))
+        .fold(meta, |m, (name, v)| m.with_param(name, v))
+        .with_param("duration_s", sc.sim.duration)
+        .with_param("h_s", sc.sim.h)
 }
 
 /// The machine-readable kind of an outcome, for `/kneed/outcome`.

@@ -80,8 +80,8 @@ pub use hybrid::{
 };
 pub use log::{log_meta, write_mcap, KneedLog, WALKER_TOPIC};
 pub use output::{
-    write_csv, write_csv_row, write_fixed_point_report, write_fixed_point_report_with, write_run_end,
-    write_run_header, write_run_report, write_run_step, CSV_HEADER,
+    controller_text, write_csv, write_csv_row, write_fixed_point_report, write_fixed_point_report_with,
+    write_run_end, write_run_header, write_run_report, write_run_step, CSV_HEADER,
 };
 pub use poincare::{poincare_config, section_of, state_from_section, KneedMapError};
 pub use record::{

@@ -5,7 +5,18 @@ use super::record::{KneedRunEnd, KneedSample, KneedSimResult, KneedStepSummary, 
 use super::scenario::KneedScenario;
 use crate::poincare::FixedPoint;
 use crate::record::CsvRow;
+use ecc_core::kneed::KneedEcc;
 use std::io::{self, Write};
+
+/// The kneed controller and its gains in words, from its gain table (the `controller:` line of
+/// the reports and the log's controller text): `kneed ECC, ecc_ratio (lambda = 5 J/s, mu = 4),
+/// active knee lock (Eq. 40)`, with the limits when they are not the defaults.
+pub fn controller_text(c: &KneedEcc) -> String {
+    format!(
+        "kneed ECC, {}, active knee lock (Eq. 40)",
+        crate::scenario::controller_text(c, Some(c.limits()), None)
+    )
+}
 
 /// The `run` report: the scenario, one row per step (period, length, speed, the four transitions'
 /// times and energy changes, the lock angle, the swing clearance, `E⁺`) and the outcome. The
@@ -30,12 +41,7 @@ pub fn write_run_report(w: &mut impl Write, sc: &KneedScenario, r: &KneedSimResu
 pub fn write_run_header(w: &mut impl Write, sc: &KneedScenario) -> io::Result<()> {
     let p = sc.model.params();
     writeln!(w, "scenario:   {} — {}", sc.name, sc.description)?;
-    writeln!(
-        w,
-        "controller: ECC with torque ratio (Eq. 40), lambda = {} J/s, mu = {}",
-        sc.controller.lambda(),
-        sc.controller.mu()
-    )?;
+    writeln!(w, "controller: {}", controller_text(&sc.controller))?;
     writeln!(
         w,
         "model:      m_h = {} kg, m2 = {} kg, m3 = {} kg, a2 = {} m, b2 = {} m, a3 = {} m, b3 = {} m, g = {} \

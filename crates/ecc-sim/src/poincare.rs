@@ -599,3 +599,73 @@ pub fn continued_fixed_point_interruptible<M: Walker<C>, C: Clone>(
     };
     Ok(fixed_point_interruptible(model, ctrl, cfg, &wu.guess, intr))
 }
+
+/// The fixed-point report (the `ecc-sim fixed-point` command's, for every walker): `x*`, the
+/// post-impact state in words (`state_line`), period, length, speed, `E+` (`e_plus`, J), `∇F`,
+/// its multipliers, spectral radius and largest singular value, and the verdict by `gait`
+/// (`gait_note` follows the criteria in a not-walking verdict).
+///
+/// # Errors
+/// Those of `w`.
+pub fn write_fixed_point(
+    w: &mut impl std::io::Write,
+    fp: &FixedPoint,
+    state_line: &str,
+    e_plus: f64,
+    gait: &GaitCriteria,
+    gait_note: &str,
+) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "fixed point (Newton: {} iterations, |F(x*) - x*| = {:.2e}):",
+        fp.iterations, fp.residual
+    )?;
+    writeln!(w, "  x*        = [{:.6}, {:.6}, {:.6}]", fp.x[0], fp.x[1], fp.x[2])?;
+    writeln!(w, "  {state_line}")?;
+    writeln!(w, "  period    = {:.6} s", fp.period)?;
+    writeln!(w, "  length    = {:.6} m", fp.length)?;
+    writeln!(w, "  speed     = {:.6} m/s", fp.speed)?;
+    writeln!(w, "  E+        = {e_plus:.6} J (just after impact)")?;
+    writeln!(w)?;
+    writeln!(w, "Jacobian of the return map (central differences, step {:e}):", fp.fd_step)?;
+    for r in 0..3 {
+        writeln!(
+            w,
+            "  [{:>10.6} {:>10.6} {:>10.6}]",
+            fp.jacobian[(r, 0)],
+            fp.jacobian[(r, 1)],
+            fp.jacobian[(r, 2)]
+        )?;
+    }
+    writeln!(w, "eigenvalues (Floquet multipliers):")?;
+    for (i, e) in fp.eigenvalues.iter().enumerate() {
+        let sign = if e.im < 0.0 { '-' } else { '+' };
+        writeln!(
+            w,
+            "  lambda{} = {:>10.6} {sign} {:.6}i   |lambda{}| = {:.6}",
+            i + 1,
+            e.re,
+            e.im.abs(),
+            i + 1,
+            e.norm()
+        )?;
+    }
+    writeln!(w, "spectral radius:      {:.6}", fp.spectral_radius())?;
+    writeln!(w, "max singular value:   {:.6}", fp.max_singular_value())?;
+    writeln!(w, "finite-difference step: {:e}", fp.fd_step)?;
+    let stability = if fp.is_stable() {
+        format!(
+            "stable (all multipliers inside the unit circle, spectral radius {:.4} < 1)",
+            fp.spectral_radius()
+        )
+    } else {
+        format!("unstable (spectral radius {:.4} >= 1)", fp.spectral_radius())
+    };
+    match fp.walking(gait) {
+        Ok(()) => writeln!(w, "verdict: {stability}, a walking gait"),
+        Err(why) => writeln!(
+            w,
+            "verdict: {stability}, but NOT a walking gait: {why}{gait_note}: a degenerate fixed point"
+        ),
+    }
+}

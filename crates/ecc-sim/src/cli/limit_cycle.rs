@@ -206,66 +206,11 @@ fn fixed_point_of<S: CliScenario>(a: &FixedPointArgs, w: &mut impl Write, sc: &S
 fn print_fixed_point<S: CliScenario>(w: &mut impl Write, sc: &S, fp: &FixedPoint, gait: &GaitCriteria) {
     let x: StateOf<S> = sc.model().state_from_section(&fp.x);
     out!(w, "");
-    out!(
-        w,
-        "fixed point (Newton: {} iterations, |F(x*) - x*| = {:.2e}):",
-        fp.iterations,
-        fp.residual
+    let note = format!(
+        " (--min-step-length {} m, --min-speed {} m/s)",
+        gait.min_step_length, gait.min_speed
     );
-    out!(w, "  x*        = {}", fmt_vec(&fp.x));
-    out!(w, "  {}", sc.state_line(&x));
-    out!(w, "  period    = {:.6} s", fp.period);
-    out!(w, "  length    = {:.6} m", fp.length);
-    out!(w, "  speed     = {:.6} m/s", fp.speed);
-    out!(w, "  E+        = {:.6} J (just after impact)", sc.energy(&x));
-    out!(w, "");
-    out!(
-        w,
-        "Jacobian of the return map (central differences, step {:e}):",
-        fp.fd_step
-    );
-    for r in 0..3 {
-        out!(
-            w,
-            "  [{:>10.6} {:>10.6} {:>10.6}]",
-            fp.jacobian[(r, 0)],
-            fp.jacobian[(r, 1)],
-            fp.jacobian[(r, 2)]
-        );
-    }
-    out!(w, "eigenvalues (Floquet multipliers):");
-    for (i, e) in fp.eigenvalues.iter().enumerate() {
-        let sign = if e.im < 0.0 { '-' } else { '+' };
-        out!(
-            w,
-            "  lambda{} = {:>10.6} {sign} {:.6}i   |lambda{}| = {:.6}",
-            i + 1,
-            e.re,
-            e.im.abs(),
-            i + 1,
-            e.norm()
-        );
-    }
-    out!(w, "spectral radius:      {:.6}", fp.spectral_radius());
-    out!(w, "max singular value:   {:.6}", fp.max_singular_value());
-    out!(w, "finite-difference step: {:e}", fp.fd_step);
-    let stability = if fp.is_stable() {
-        format!(
-            "stable (all multipliers inside the unit circle, spectral radius {:.4} < 1)",
-            fp.spectral_radius()
-        )
-    } else {
-        format!("unstable (spectral radius {:.4} >= 1)", fp.spectral_radius())
-    };
-    match fp.walking(gait) {
-        Ok(()) => out!(w, "verdict: {stability}, a walking gait"),
-        Err(why) => out!(
-            w,
-            "verdict: {stability}, but NOT a walking gait: {why} (--min-step-length {} m, --min-speed {} m/s): a degenerate fixed point",
-            gait.min_step_length,
-            gait.min_speed
-        ),
-    }
+    let _ = poincare::write_fixed_point(w, fp, &sc.state_line(&x, 0.5 * fp.x[0]), sc.energy(&x), gait, &note);
 }
 
 /// One row of a sweep.

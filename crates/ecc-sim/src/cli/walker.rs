@@ -41,8 +41,9 @@ pub(super) trait CliScenario: Sized {
     fn with_param(&self, name: &str, value: f64) -> Result<Self, ScenarioError>;
     /// Total mechanical energy of a state, J.
     fn energy(&self, x: &StateOf<Self>) -> f64;
-    /// A post-impact state in words (the fixed-point report's `theta+` line).
-    fn state_line(&self, x: &StateOf<Self>) -> String;
+    /// A post-impact state in words (the fixed-point report's `theta+` line), with `alpha`, the
+    /// half inter-leg angle `x[0] / 2` of its section point.
+    fn state_line(&self, x: &StateOf<Self>, alpha: f64) -> String;
     /// What the section is, after `x = [theta2+ - theta1+, dtheta1+, dtheta2+] just after heel
     /// strike (Eq. 36)`.
     fn section_note(&self) -> &'static str;
@@ -78,14 +79,14 @@ impl CliScenario for Scenario {
     fn energy(&self, x: &CompassState) -> f64 {
         self.model.energy(x)
     }
-    fn state_line(&self, x: &CompassState) -> String {
+    fn state_line(&self, x: &CompassState, alpha: f64) -> String {
         format!(
             "theta+    = [{:.6}, {:.6}] rad, dtheta+ = [{:.6}, {:.6}] rad/s, alpha = {:.6} rad",
             x.theta[0],
             x.theta[1],
             x.dtheta[0],
             x.dtheta[1],
-            x.alpha()
+            alpha
         )
     }
     fn section_note(&self) -> &'static str {
@@ -123,17 +124,8 @@ impl CliScenario for KneedScenario {
     fn energy(&self, x: &ecc_core::model::kneed::KneedState) -> f64 {
         self.model.energy(x)
     }
-    fn state_line(&self, x: &ecc_core::model::kneed::KneedState) -> String {
-        format!(
-            "theta+    = [{:.6}, {:.6}, {:.6}] rad, dtheta+ = [{:.6}, {:.6}, {:.6}] rad/s, alpha = {:.6} rad",
-            x.theta[0],
-            x.theta[1],
-            x.theta[2],
-            x.dtheta[0],
-            x.dtheta[1],
-            x.dtheta[2],
-            x.alpha()
-        )
+    fn state_line(&self, x: &ecc_core::model::kneed::KneedState, alpha: f64) -> String {
+        ecc_sim::kneed::output::post_impact_line(x, alpha)
     }
     fn section_note(&self) -> &'static str {
         ", the new swing knee straight and released"

@@ -182,63 +182,28 @@ pub fn write_fixed_point_report_with(
 ) -> io::Result<()> {
     let x = state_from_section(&sc.model, &fp.x);
     writeln!(w, "scenario:   {} — {}", sc.name, sc.description)?;
+    writeln!(w, "controller: {}", controller_text(&sc.controller))?;
     writeln!(
         w,
-        "section:    x = [theta2+ - theta1+, dtheta1+, dtheta2+] just after heel strike (Eq. 36), knee released"
+        "section:    x = [theta2+ - theta1+, dtheta1+, dtheta2+] just after heel strike (Eq. 36), the new \
+         swing knee straight and released"
     )?;
-    writeln!(
-        w,
-        "fixed point (Newton: {} iterations, |F(x*) - x*| = {:.2e}):",
-        fp.iterations, fp.residual
-    )?;
-    writeln!(
-        w,
-        "  x*        = [{:.6}, {:.6}, {:.6}]",
-        fp.x[0], fp.x[1], fp.x[2]
-    )?;
-    writeln!(w, "  alpha     = {:.6} rad", 0.5 * fp.x[0])?;
-    writeln!(w, "  period    = {:.6} s", fp.period)?;
-    writeln!(w, "  length    = {:.6} m", fp.length)?;
-    writeln!(w, "  speed     = {:.6} m/s", fp.speed)?;
-    writeln!(
-        w,
-        "  E+        = {:.6} J (just after impact)",
-        sc.model.energy(&x)
-    )?;
-    writeln!(
-        w,
-        "Jacobian of the return map (central differences, step {:e}):",
-        fp.fd_step
-    )?;
-    for r in 0..3 {
-        writeln!(
-            w,
-            "  [{:>10.6} {:>10.6} {:>10.6}]",
-            fp.jacobian[(r, 0)],
-            fp.jacobian[(r, 1)],
-            fp.jacobian[(r, 2)]
-        )?;
-    }
-    for (i, e) in fp.eigenvalues.iter().enumerate() {
-        writeln!(
-            w,
-            "  lambda{} = {:>10.6} {} {:.6}i   |lambda{}| = {:.6}",
-            i + 1,
-            e.re,
-            if e.im < 0.0 { '-' } else { '+' },
-            e.im.abs(),
-            i + 1,
-            e.norm()
-        )?;
-    }
-    writeln!(
-        w,
-        "verdict: {} (spectral radius {:.4}), {}",
-        if fp.is_stable() { "stable" } else { "unstable" },
-        fp.spectral_radius(),
-        match fp.walking(gait) {
-            Ok(()) => "a walking gait".to_owned(),
-            Err(why) => format!("but NOT a walking gait: {why}: a degenerate fixed point"),
-        }
+    writeln!(w)?;
+    let state = post_impact_line(&x, 0.5 * fp.x[0]);
+    crate::poincare::write_fixed_point(w, fp, &state, sc.model.energy(&x), gait, "")
+}
+
+/// A post-impact state in the fixed-point report's words: `theta+ = [..] rad, dtheta+ = [..]
+/// rad/s, alpha = .. rad`, three angles each, `alpha` the half inter-leg angle of its section point.
+pub fn post_impact_line(x: &ecc_core::model::kneed::KneedState, alpha: f64) -> String {
+    format!(
+        "theta+    = [{:.6}, {:.6}, {:.6}] rad, dtheta+ = [{:.6}, {:.6}, {:.6}] rad/s, alpha = {:.6} rad",
+        x.theta[0],
+        x.theta[1],
+        x.theta[2],
+        x.dtheta[0],
+        x.dtheta[1],
+        x.dtheta[2],
+        alpha
     )
 }

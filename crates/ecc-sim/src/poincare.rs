@@ -620,14 +620,22 @@ pub fn write_fixed_point(
         "fixed point (Newton: {} iterations, |F(x*) - x*| = {:.2e}):",
         fp.iterations, fp.residual
     )?;
-    writeln!(w, "  x*        = [{:.6}, {:.6}, {:.6}]", fp.x[0], fp.x[1], fp.x[2])?;
+    writeln!(
+        w,
+        "  x*        = [{:.6}, {:.6}, {:.6}]",
+        fp.x[0], fp.x[1], fp.x[2]
+    )?;
     writeln!(w, "  {state_line}")?;
     writeln!(w, "  period    = {:.6} s", fp.period)?;
     writeln!(w, "  length    = {:.6} m", fp.length)?;
     writeln!(w, "  speed     = {:.6} m/s", fp.speed)?;
     writeln!(w, "  E+        = {e_plus:.6} J (just after impact)")?;
     writeln!(w)?;
-    writeln!(w, "Jacobian of the return map (central differences, step {:e}):", fp.fd_step)?;
+    writeln!(
+        w,
+        "Jacobian of the return map (central differences, step {:e}):",
+        fp.fd_step
+    )?;
     for r in 0..3 {
         writeln!(
             w,

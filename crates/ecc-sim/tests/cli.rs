@@ -463,12 +463,15 @@ fn a_kneed_scenario_file_is_a_scenario_like_any_other() {
     let from_file = ecc_sim(&dir, &["fixed-point", path, "--quiet"]);
     assert!(from_file.status.success(), "{}", stderr(&from_file));
     let builtin = ecc_sim(&dir, &["fixed-point", "fig12", "--quiet"]);
-    let body = |o: &std::process::Output| -> Vec<String> {
-        stdout(o).lines().skip(1).map(str::to_owned).collect()
-    };
+    let body =
+        |o: &std::process::Output| -> Vec<String> { stdout(o).lines().skip(1).map(str::to_owned).collect() };
     assert_eq!(body(&from_file), body(&builtin));
     assert!(stdout(&from_file).starts_with("scenario:   my-kneed"));
     let o = ecc_sim(&dir, &["run", path, "--duration", "2", "--no-log"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stdout(&o).contains("outcome: walking (2 steps)"), "{}", stdout(&o));
+    assert!(
+        stdout(&o).contains("outcome: walking (2 steps)"),
+        "{}",
+        stdout(&o)
+    );
 }

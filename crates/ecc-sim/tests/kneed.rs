@@ -448,9 +448,13 @@ fn mcap_log_has_the_kneed_stick_figure_and_every_transition() {
     std::fs::remove_file(&path).unwrap();
     let mut counts = std::collections::BTreeMap::<String, usize>::new();
     let mut last_scene = None;
+    let mut steps = Vec::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         *counts.entry(m.channel.topic.clone()).or_default() += 1;
+        if m.channel.topic == "/kneed/steps" {
+            steps.push(serde_json::from_slice::<serde_json::Value>(&m.data).unwrap());
+        }
         if m.channel.topic == WALKER_TOPIC {
             let schema = m.channel.schema.as_ref().unwrap();
             assert_eq!(schema.name, "foxglove.SceneUpdate");
@@ -464,6 +468,18 @@ fn mcap_log_has_the_kneed_stick_figure_and_every_transition() {
     assert_eq!(counts["/kneed/steps"], r.steps.len());
     assert_eq!(counts["/kneed/outcome"], 1);
     assert!(counts[WALKER_TOPIC] >= n / 10);
+    // The step messages are the compass's `/steps` fields (stamped at the step's end, the ZMP
+    // range, the post-impact state) with the knee's cycle beside them.
+    for (m, s) in steps.iter().zip(&r.steps) {
+        assert_eq!(m["t"], s.t_start + s.period);
+        assert_eq!(m["period"], s.period);
+        assert_eq!(m["zmp_range"][0], s.zmp_range[0]);
+        assert_eq!(m["zmp_range"][1], s.zmp_range[1]);
+        assert_eq!(m["cost_of_transport"], s.cost_of_transport);
+        assert_eq!(m["t_knee_strike"], s.detail.t_transitions[2]);
+        assert_eq!(m["energy_change"][3], s.detail.energy_change[3]);
+        assert_eq!(m["post_impact"]["theta"][2], s.post_impact.theta[2]);
+    }
     // The last frame: both legs drawn through their knees (3 points each), six masses, the ground.
     let scene = last_scene.unwrap();
     let walker = &scene["entities"][0];

@@ -210,7 +210,14 @@ fn print_fixed_point<S: CliScenario>(w: &mut impl Write, sc: &S, fp: &FixedPoint
         " (--min-step-length {} m, --min-speed {} m/s)",
         gait.min_step_length, gait.min_speed
     );
-    let _ = poincare::write_fixed_point(w, fp, &sc.state_line(&x, 0.5 * fp.x[0]), sc.energy(&x), gait, &note);
+    let _ = poincare::write_fixed_point(
+        w,
+        fp,
+        &sc.state_line(&x, 0.5 * fp.x[0]),
+        sc.energy(&x),
+        gait,
+        &note,
+    );
 }
 
 /// One row of a sweep.

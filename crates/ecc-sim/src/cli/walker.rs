@@ -82,11 +82,7 @@ impl CliScenario for Scenario {
     fn state_line(&self, x: &CompassState, alpha: f64) -> String {
         format!(
             "theta+    = [{:.6}, {:.6}] rad, dtheta+ = [{:.6}, {:.6}] rad/s, alpha = {:.6} rad",
-            x.theta[0],
-            x.theta[1],
-            x.dtheta[0],
-            x.dtheta[1],
-            alpha
+            x.theta[0], x.theta[1], x.dtheta[0], x.dtheta[1], alpha
         )
     }
     fn section_note(&self) -> &'static str {

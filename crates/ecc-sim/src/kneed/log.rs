@@ -4,13 +4,15 @@ use super::hybrid::{KneedEvent, KneedOutcome};
 use super::record::{KneedRunEnd, KneedSample, KneedSimResult, KneedStepSummary};
 use super::scenario::KneedScenario;
 use crate::log::schema::{
-    line_type, FgColor, FgEntity, FgLine, FgPose, FgSceneUpdate, FgSphere, FgTime, FgVec3, Topic,
+    line_type, FgColor, FgEntity, FgLine, FgPose, FgSceneUpdate, FgSphere, FgTime, FgVec3, StateMsg, StepMsg,
+    Topic,
 };
 use crate::log::{LogError, LogMeta, LogOptions, McapLogger, WORLD_FRAME};
 use crate::output::{OutputFile, OutputPath};
 use crate::run::{Flow, Progress, RunObserver};
 use ecc_core::model::kneed::{KneedModel, KneedParams, KneedState};
 use nalgebra::{Vector2, Vector3};
+use serde::Serialize;
 use serde_json::{json, Value};
 use std::collections::VecDeque;
 use std::io::{Seek, Write};
@@ -98,6 +100,27 @@ fn scene(model: &KneedModel, s: &KneedSample, ns: u64) -> Result<Value, serde_js
         deletions: [],
         entities: &entities,
     })
+}
+
+/// `/kneed/steps`: the step summary's message of every walker ([`StepMsg`]) and the knee's
+/// cycle ([`super::KneeCycle`]) beside it.
+#[derive(Serialize)]
+struct KneedStepMsg {
+    #[serde(flatten)]
+    step: StepMsg<StateMsg<[f64; 3]>>,
+    t_lock_on: f64,
+    t_lock_off: f64,
+    t_knee_strike: f64,
+    lock_knee_angle: f64,
+    energy_change: [f64; 4],
+    min_swing_clearance: f64,
+}
+
+fn kneed_state_msg(x: &KneedState) -> StateMsg<[f64; 3]> {
+    StateMsg {
+        theta: [x.theta[0], x.theta[1], x.theta[2]],
+        dtheta: [x.dtheta[0], x.dtheta[1], x.dtheta[2]],
+    }
 }
 
 /// JSON of a state (`theta`, `dtheta`).
@@ -376,26 +399,20 @@ impl<W: Write + Seek> KneedLog<W> {
     }
 
     fn write_step(&mut self, s: &KneedStepSummary) -> Result<(), LogError> {
-        let v = json!({
-            "index": s.index,
-            "t_start": s.t_start,
-            "period": s.period,
-            "length": s.length,
-            "speed": s.speed,
-            "energy_input": s.energy_input,
-            "actuator_work": s.actuator_work,
-            "cost_of_transport": s.cost_of_transport,
-            "max_abs_u1": s.max_abs_u1,
-            "max_abs_u2": s.max_abs_u2,
-            "t_lock_on": s.detail.t_transitions[0],
-            "t_lock_off": s.detail.t_transitions[1],
-            "t_knee_strike": s.detail.t_transitions[2],
-            "lock_knee_angle": s.detail.lock_knee_angle,
-            "energy_change": s.detail.energy_change,
-            "min_swing_clearance": s.detail.min_swing_clearance,
-            "zmp_range": s.zmp_range,
-            "post_impact": state_json(&s.post_impact),
-        });
+        let c = &s.detail;
+        let msg = KneedStepMsg {
+            step: StepMsg::of(s, kneed_state_msg(&s.post_impact)),
+            t_lock_on: c.t_transitions[0],
+            t_lock_off: c.t_transitions[1],
+            t_knee_strike: c.t_transitions[2],
+            lock_knee_angle: c.lock_knee_angle,
+            energy_change: c.energy_change,
+            min_swing_clearance: c.min_swing_clearance,
+        };
+        let v = serde_json::to_value(msg).map_err(|source| LogError::Json {
+            topic: "/kneed/steps".to_owned(),
+            source,
+        })?;
         self.log.log_json("/kneed/steps", s.t_start + s.period, &v)
     }
 

@@ -198,12 +198,6 @@ pub fn write_fixed_point_report_with(
 pub fn post_impact_line(x: &ecc_core::model::kneed::KneedState, alpha: f64) -> String {
     format!(
         "theta+    = [{:.6}, {:.6}, {:.6}] rad, dtheta+ = [{:.6}, {:.6}, {:.6}] rad/s, alpha = {:.6} rad",
-        x.theta[0],
-        x.theta[1],
-        x.theta[2],
-        x.dtheta[0],
-        x.dtheta[1],
-        x.dtheta[2],
-        alpha
+        x.theta[0], x.theta[1], x.theta[2], x.dtheta[0], x.dtheta[1], x.dtheta[2], alpha
     )
 }

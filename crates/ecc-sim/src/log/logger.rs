@@ -568,25 +568,7 @@ impl<W: Write + Seek> McapLogger<W> {
     pub fn log_step(&mut self, s: &StepSummary) -> Result<(), LogError> {
         let t = s.t_start + s.period;
         let ns = self.stamp(t);
-        self.emit(
-            Topic::Steps,
-            ns,
-            &StepMsg {
-                t,
-                index: s.index,
-                t_start: s.t_start,
-                period: s.period,
-                length: s.length,
-                speed: s.speed,
-                energy_input: s.energy_input,
-                actuator_work: s.actuator_work,
-                cost_of_transport: s.cost_of_transport,
-                max_abs_u1: s.max_abs_u1,
-                max_abs_u2: s.max_abs_u2,
-                zmp_range: s.zmp_range,
-                post_impact: state_msg(&s.post_impact),
-            },
-        )
+        self.emit(Topic::Steps, ns, &StepMsg::of(s, state_msg(&s.post_impact)))
     }
 
     /// Logs the outcome on `/outcome`, stamped at `t` (the final time).

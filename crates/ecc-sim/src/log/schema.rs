@@ -176,13 +176,14 @@ pub struct ContactMsg {
     pub stance_foot: [f64; 2],
 }
 
-/// A state inside an event or a summary.
+/// A state inside an event or a summary: `A` the angles' array (`[f64; 2]` for the compass,
+/// `[f64; 3]` for the kneed biped).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct StateMsg {
+pub struct StateMsg<A = [f64; 2]> {
     /// Angles, rad.
-    pub theta: [f64; 2],
+    pub theta: A,
     /// Rates, rad/s.
-    pub dtheta: [f64; 2],
+    pub dtheta: A,
 }
 
 /// `/events`.
@@ -206,9 +207,10 @@ pub struct EventMsg {
     pub impulse: [f64; 2],
 }
 
-/// `/steps`.
+/// `/steps` (and the common part of the kneed biped's `/kneed/steps`): a
+/// [`crate::record::StepSummary`] as logged, `P` its post-impact state's message.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct StepMsg {
+pub struct StepMsg<P = StateMsg> {
     /// End of the step (its heel strike), s — the message's time.
     pub t: f64,
     /// Step number, 0-based.
@@ -234,7 +236,29 @@ pub struct StepMsg {
     /// ZMP range `[min, max]`, m (`null` entries when the ZMP was never defined).
     pub zmp_range: [f64; 2],
     /// Post-impact state at the step's end.
-    pub post_impact: StateMsg,
+    pub post_impact: P,
+}
+
+impl<P> StepMsg<P> {
+    /// The message of a step summary of any walker, stamped at its end, with its post-impact
+    /// state's message.
+    pub fn of<S, D>(s: &crate::record::StepSummary<S, D>, post_impact: P) -> Self {
+        StepMsg {
+            t: s.t_start + s.period,
+            index: s.index,
+            t_start: s.t_start,
+            period: s.period,
+            length: s.length,
+            speed: s.speed,
+            energy_input: s.energy_input,
+            actuator_work: s.actuator_work,
+            cost_of_transport: s.cost_of_transport,
+            max_abs_u1: s.max_abs_u1,
+            max_abs_u2: s.max_abs_u2,
+            zmp_range: s.zmp_range,
+            post_impact,
+        }
+    }
 }
 
 /// `/outcome`.

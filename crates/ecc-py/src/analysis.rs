@@ -654,11 +654,6 @@ pub fn sweep(
     config: Option<PyPoincareConfig>,
 ) -> Result<PySweep> {
     let warmup = warmup.to_u32("warmup")?;
-    let Some(base) = scenario_arg(scenario)? else {
-        return Err(Error::Type(
-            "sweep(scenario, param, values): the first argument must be a scenario".into(),
-        ));
-    };
     let vals: Vec<f64> = values.as_array().iter().copied().collect();
     if values.as_array().ndim() > 1 {
         return Err(Error::Value("`values` must be a 1-D array".into()));
@@ -669,49 +664,103 @@ pub fn sweep(
             index: Some(i),
         });
     }
+    let config = config.map(|c| c.inner);
+    // The kneed biped through the same continuation (`ecc_sim::poincare`, one for every walker).
+    if let Some(case) = crate::kneed_sim::kneed_case_arg(scenario, "sweep")? {
+        let cases = vals
+            .iter()
+            .map(|&v| crate::kneed_sim::ecc_sim_kneed::with_param(&case, param, v))
+            .collect::<std::result::Result<Vec<_>, _>>()?;
+        let items: Vec<_> = cases.iter().map(|c| (c.model, c.controller, c.x0)).collect();
+        let cfgs: Vec<PoincareConfig> = cases
+            .iter()
+            .map(|c| config.unwrap_or_else(|| crate::kneed_sim::ecc_sim_kneed::poincare_config(c)))
+            .collect();
+        let energy =
+            |m: &ecc_core::model::kneed::KneedModel, x: &ecc_core::model::kneed::KneedState| m.energy(x);
+        let results = follow(py, items, cfgs, warmup, energy)?;
+        return sweep_table(py, param, vals, &results);
+    }
+    let Some(base) = scenario_arg(scenario)? else {
+        return Err(Error::Type(
+            "sweep(scenario, param, values): the first argument must be a scenario".into(),
+        ));
+    };
     let scenarios: Vec<Scenario> = vals
         .iter()
         .map(|&v| base.with_param(param, v))
         .collect::<std::result::Result<_, _>>()?;
     let cfgs: Vec<PoincareConfig> = scenarios
         .iter()
-        .map(|s| config.map(|c| c.inner).unwrap_or_else(|| scenario_config(s)))
+        .map(|s| config.unwrap_or_else(|| scenario_config(s)))
         .collect();
+    let items: Vec<_> = scenarios.iter().map(|s| (s.model, s.controller, s.x0)).collect();
+    let energy = |m: &CompassModel, x: &ecc_core::state::CompassState| m.energy(x);
+    let results = follow(py, items, cfgs, warmup, energy)?;
+    sweep_table(py, param, vals, &results)
+}
+
+/// The natural continuation of a sweep, for either walker: each item's fixed point by Newton
+/// from the previous item's (a fresh warm-up of `warmup` steps when that fails), with the GIL
+/// released and Ctrl-C answered; `energy` gives `E+` of a post-impact state.
+#[allow(clippy::type_complexity)]
+fn follow<M, C>(
+    py: Python<'_>,
+    items: Vec<(M, C, M::State)>,
+    cfgs: Vec<PoincareConfig>,
+    warmup: u32,
+    energy: fn(&M, &M::State) -> f64,
+) -> Result<Vec<std::result::Result<(FixedPoint, f64), String>>>
+where
+    M: ecc_sim::walker::Walker<C> + Send,
+    M::State: Send,
+    C: Clone + Send,
+{
     for c in &cfgs {
         check_poincare(c)?;
         check_warmup_memory(c, warmup)?;
     }
     let results = detach_polling(
         py,
-        move |poll| -> Result<Vec<std::result::Result<(FixedPoint, f64), MapError>>> {
-            let mut out = Vec::with_capacity(scenarios.len());
+        move |poll| -> Result<Vec<std::result::Result<(FixedPoint, f64), String>>> {
+            let mut out = Vec::with_capacity(items.len());
             let mut prev: Option<SectionPoint> = None;
-            for (sc, cfg) in scenarios.iter().zip(&cfgs) {
+            for ((model, ctrl, x0), cfg) in items.iter().zip(&cfgs) {
                 let result = poincare::continued_fixed_point_interruptible(
-                    &sc.model,
-                    &sc.controller,
+                    model,
+                    ctrl,
                     cfg,
-                    &sc.x0,
+                    x0,
                     prev.as_ref(),
                     warmup,
                     poll,
                 )?;
-                if result == Err(MapError::Interrupted) {
+                if matches!(result, Err(MapError::Interrupted)) {
                     return Err(Error::Map(MapError::Interrupted));
                 }
                 let result = result.map(|fp| {
-                    let e = sc.model.energy(&state_of_section(&sc.model, &fp.x));
+                    let e = energy(model, &model.state_from_section(&fp.x));
                     (fp, e)
                 });
                 if let Ok((fp, _)) = &result {
                     prev = Some(fp.x);
                 }
-                out.push(result);
+                out.push(result.map_err(|e| e.to_string()));
             }
             Ok(out)
         },
     )??;
     crate::interrupt::check(py)?;
+    Ok(results)
+}
+
+/// The sweep's table from its results, one row per value.
+fn sweep_table(
+    py: Python<'_>,
+    param: &str,
+    vals: Vec<f64>,
+    results: &[std::result::Result<(FixedPoint, f64), String>],
+) -> Result<PySweep> {
     let nan3 = [Complex::new(f64::NAN, f64::NAN); 3];
     let col = |f: &dyn Fn(&FixedPoint, f64) -> f64| -> Py<PyAny> {
         let v: Vec<f64> = results
@@ -736,10 +785,7 @@ pub fn sweep(
         .flat_map(|r| r.as_ref().map_or(nan3, |(fp, _)| fp.eigenvalues))
         .collect();
     let ev = Array2::from_shape_vec((results.len(), 3), ev).map_err(|e| Error::Value(e.to_string()))?;
-    let errors: Vec<Option<String>> = results
-        .iter()
-        .map(|r| r.as_ref().err().map(|e| e.to_string()))
-        .collect();
+    let errors: Vec<Option<String>> = results.iter().map(|r| r.as_ref().err().cloned()).collect();
     let ok: Vec<bool> = results.iter().map(|r| r.is_ok()).collect();
     Ok(PySweep {
         param: param.to_string(),

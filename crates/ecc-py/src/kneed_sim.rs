@@ -327,15 +327,37 @@ pub(crate) mod ecc_sim_kneed {
         Ok(r.map(run_data))
     }
 
-    /// The Poincaré settings of a kneed scenario (as `ecc-sim fixed-point`).
-    pub fn poincare_config(case: &Case) -> PoincareConfig {
-        kneed::poincare_config(&KneedScenario {
+    fn scenario(case: &Case) -> KneedScenario {
+        KneedScenario {
             name: case.name.clone(),
             description: case.description.clone(),
             model: case.model,
             controller: case.controller,
             x0: case.x0,
             sim: case.sim,
+        }
+    }
+
+    /// The Poincaré settings of a kneed scenario (as `ecc-sim fixed-point`).
+    pub fn poincare_config(case: &Case) -> PoincareConfig {
+        kneed::poincare_config(&scenario(case))
+    }
+
+    /// The case with one model parameter or controller gain changed by name, as ecc-sim's
+    /// `KneedScenario::with_param` (the parameter and gain tables) does it for scenario files and
+    /// `ecc-sim sweep`.
+    ///
+    /// # Errors
+    /// [`ScenarioError`] naming the parameter.
+    pub fn with_param(case: &Case, name: &str, value: f64) -> Result<Case, ScenarioError> {
+        let s = scenario(case).with_param(name, value)?;
+        Ok(Case {
+            name: s.name,
+            description: s.description,
+            model: s.model,
+            controller: s.controller,
+            x0: s.x0,
+            sim: s.sim,
         })
     }
 
@@ -535,24 +557,9 @@ impl PyKneedScenario {
     /// The same scenario with one controller gain (`lambda`, `mu`) or model parameter (`m_h`,
     /// `m2`, `m3`, `a2`, `b2`, `a3`, `b3`, `g`, `phi`) changed, validated (`ParamError`).
     fn with_param(&self, name: &str, #[pyo3(from_py_with = float)] value: f64) -> Result<Self> {
-        let mut c = self.inner.clone();
-        let mut p = *c.model.params();
-        if p.set(name, value) {
-            c.model = KneedModel::new(p)?;
-        } else {
-            let (lambda, mu) = match name {
-                "lambda" => (value, c.controller.mu()),
-                "mu" => (c.controller.lambda(), value),
-                _ => {
-                    return Err(Error::Scenario(ScenarioError::Invalid {
-                        field: format!("controller.{name}"),
-                        message: format!("the `kneed_ecc` controller has no parameter `{name}`"),
-                    }))
-                }
-            };
-            c.controller = KneedEcc::new(lambda, mu)?.with_limits(c.controller.limits());
-        }
-        Ok(Self { inner: c })
+        Ok(Self {
+            inner: ecc_sim_kneed::with_param(&self.inner, name, value)?,
+        })
     }
 
     /// A copy with the given parts replaced.

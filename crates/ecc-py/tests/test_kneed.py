@@ -359,14 +359,35 @@ def test_invalid_params_name_the_field(kwargs: dict[str, float], field: str, kin
 
 @pytest.mark.parametrize(("make", "field"), [
     (lambda: ecc.KneedEcc(NAN, 4.0), "lambda"), (lambda: ecc.KneedEcc(5.0, -1.0), "mu"),
-    (lambda: ecc.KneedScenario.named("fig12").with_param("mu", -2.0), "mu"),
-    (lambda: ecc.KneedScenario.named("fig12").with_param("m3", 0.0), "m3"),
     (lambda: ecc.simulate("fig12", h=-1e-3), "h"), (lambda: ecc.simulate("fig12", duration=NAN), "duration"),
 ])
 def test_invalid_gains_and_settings_name_the_field(make: Callable[[], Any], field: str) -> None:
     with pytest.raises(ecc.ParamError) as e:
         make()
     assert e.value.field == field
+
+
+@pytest.mark.parametrize(("param", "value", "field"), [("mu", -2.0, "controller.mu"), ("m3", 0.0, "model.m3")])
+def test_with_param_refuses_a_bad_value_as_the_compass_does(param: str, value: float, field: str) -> None:
+    """As `Scenario.with_param`: a `ScenarioError` on the scenario's field (ecc-sim's one
+    `KneedScenario::with_param`, which scenario files and `ecc-sim sweep` use too)."""
+    with pytest.raises(ecc.ScenarioError) as e:
+        ecc.KneedScenario.named("fig12").with_param(param, value)
+    assert e.value.field == field
+    with pytest.raises(ecc.ScenarioError, match=field):
+        ecc.sweep("fig12", param, [5.0 if param == "mu" else 2.0, value])
+
+
+def test_sweep_follows_the_kneed_cycle_over_lambda() -> None:
+    """`ecc.sweep` on the kneed biped, as `ecc-sim sweep fig12`: the middle value is fig12's own
+    lambda, so its row is `ecc.fixed_point("fig12")`; more energy per second walks faster."""
+    sw = ecc.sweep("fig12", "lambda", [4.5, 5.0, 5.5])
+    assert sw.ok.all() and all(e is None for e in sw.errors)
+    fp = ecc.fixed_point("fig12")
+    np.testing.assert_allclose(sw.x[1], fp.x, atol=1e-9)
+    assert sw.period[1] == pytest.approx(fp.period, abs=1e-9)
+    assert (sw.spectral_radius < 1.0).all()
+    assert sw.speed[0] < sw.speed[1] < sw.speed[2], sw.speed
 
 
 @pytest.mark.parametrize(("call", "field"), [

@@ -3,6 +3,7 @@
 use super::hybrid::{KneedEvent, KneedOutcome};
 use super::record::{KneedRunEnd, KneedSample, KneedSimResult, KneedStepSummary};
 use super::scenario::KneedScenario;
+use crate::log::order::{Due, TimeOrder};
 use crate::log::schema::{
     line_type, FgColor, FgEntity, FgLine, FgPose, FgSceneUpdate, FgSphere, FgTime, FgVec3, StateMsg, StepMsg,
     Topic,
@@ -14,7 +15,6 @@ use ecc_core::model::kneed::{KneedModel, KneedParams, KneedState};
 use nalgebra::{Vector2, Vector3};
 use serde::Serialize;
 use serde_json::{json, Value};
-use std::collections::VecDeque;
 use std::io::{Seek, Write};
 use std::path::Path;
 
@@ -187,8 +187,7 @@ pub struct KneedLog<W: Write + Seek> {
     model: KneedModel,
     opts: LogOptions,
     pending: Option<KneedSample>,
-    events: VecDeque<KneedEvent>,
-    steps: VecDeque<KneedStepSummary>,
+    held: TimeOrder<KneedEvent, KneedStepSummary>,
     /// Samples written so far (the stick figure is drawn on every `scene_every`-th).
     written: u64,
     /// Step summaries received.
@@ -220,8 +219,7 @@ impl<W: Write + Seek> KneedLog<W> {
             model: sc.model,
             opts,
             pending: None,
-            events: VecDeque::new(),
-            steps: VecDeque::new(),
+            held: TimeOrder::default(),
             written: 0,
             n_steps: 0,
             error: None,
@@ -244,13 +242,13 @@ impl<W: Write + Seek> KneedLog<W> {
 
     /// Holds a transition until the first sample not earlier than it.
     pub fn event(&mut self, e: &KneedEvent) {
-        self.events.push_back(*e);
+        self.held.push_event(*e);
     }
 
     /// Holds a step summary until the first sample not earlier than its end.
     pub fn step(&mut self, s: &KneedStepSummary) {
         self.n_steps += 1;
-        self.steps.push_back(*s);
+        self.held.push_step(*s);
     }
 
     /// Takes one sample; the previous one is written (with the transitions and steps due before
@@ -302,11 +300,8 @@ impl<W: Write + Seek> KneedLog<W> {
         if let Some(p) = self.pending.take() {
             self.write_sample(&p, true)?;
         }
-        while let Some(e) = self.events.pop_front() {
-            self.write_event(&e)?;
-        }
-        while let Some(s) = self.steps.pop_front() {
-            self.write_step(&s)?;
+        while let Some(d) = self.held.pop_any() {
+            self.write_due(d)?;
         }
         let mut v = json!({
             "t": end.t_final,
@@ -328,20 +323,8 @@ impl<W: Write + Seek> KneedLog<W> {
     /// later: written now rather than never).
     fn write_sample(&mut self, s: &KneedSample, last: bool) -> Result<(), LogError> {
         let t = s.t;
-        let not_later = |x: f64| x.partial_cmp(&t) != Some(core::cmp::Ordering::Greater);
-        while let Some(e) = self.events.front().copied() {
-            if !not_later(e.t) {
-                break;
-            }
-            self.events.pop_front();
-            self.write_event(&e)?;
-        }
-        while let Some(st) = self.steps.front().copied() {
-            if !not_later(st.t_start + st.period) {
-                break;
-            }
-            self.steps.pop_front();
-            self.write_step(&st)?;
+        while let Some(d) = self.held.pop_due(t) {
+            self.write_due(d)?;
         }
         let log = &mut self.log;
         let (th, w) = (s.theta, s.dtheta);
@@ -379,6 +362,13 @@ impl<W: Write + Seek> KneedLog<W> {
         }
         self.written += 1;
         Ok(())
+    }
+
+    fn write_due(&mut self, d: Due<KneedEvent, KneedStepSummary>) -> Result<(), LogError> {
+        match d {
+            Due::Event(e) => self.write_event(&e),
+            Due::Step(s) => self.write_step(&s),
+        }
     }
 
     fn write_event(&mut self, e: &KneedEvent) -> Result<(), LogError> {

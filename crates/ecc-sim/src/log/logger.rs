@@ -2,6 +2,7 @@
 
 use super::error::LogError;
 use super::figure;
+use super::order::{Due, TimeOrder};
 use super::schema::{
     infer_schema, wrap_non_object, ContactMsg, EnergyMsg, EventMsg, FgTime, JointStateMsg, OutcomeMsg,
     StateMsg, StatusText, StepMsg, Topic, TorqueMsg, MESSAGE_ENCODING, SCHEMA_ENCODING,
@@ -16,7 +17,7 @@ use ecc_core::params::CompassParams;
 use ecc_core::state::CompassState;
 use serde::Serialize;
 use serde_json::Value;
-use std::collections::{BTreeMap, HashMap, VecDeque};
+use std::collections::{BTreeMap, HashMap};
 use std::io::{Seek, Write};
 
 /// What a log describes, written as MCAP metadata records: `ecc.run` (`scenario`, `controller`,
@@ -245,8 +246,7 @@ pub struct McapLogger<W: Write + Seek> {
 #[derive(Debug, Default)]
 struct Stream {
     pending: Option<SampleRecord>,
-    events: VecDeque<StepEvent>,
-    steps: VecDeque<StepSummary>,
+    held: TimeOrder<StepEvent, StepSummary>,
     heel_strikes: u64,
 }
 
@@ -664,13 +664,13 @@ impl<W: Write + Seek> McapLogger<W> {
         if e.kind == EventKind::HeelStrike {
             self.stream.heel_strikes += 1;
         }
-        self.stream.events.push_back(*e);
+        self.stream.held.push_event(*e);
     }
 
     /// Streams one step summary: written, stamped at its end, before the first sample not
     /// earlier than its end.
     pub fn stream_step(&mut self, s: &StepSummary) {
-        self.stream.steps.push_back(*s);
+        self.stream.held.push_step(*s);
     }
 
     /// Streams one sample of a run being written as it runs, in the order of
@@ -739,11 +739,8 @@ impl<W: Write + Seek> McapLogger<W> {
             self.flush_due(p.t)?;
             self.log_sample_inner(&p, true)?;
         }
-        while let Some(e) = self.stream.events.pop_front() {
-            self.log_event(&e)?;
-        }
-        while let Some(s) = self.stream.steps.pop_front() {
-            self.log_step(&s)?;
+        while let Some(d) = self.stream.held.pop_any() {
+            self.log_due(d)?;
         }
         msg.steps = msg.steps.or(u32::try_from(self.stream.heel_strikes).ok());
         msg.x_final = Some(state_msg(x_final));
@@ -755,24 +752,18 @@ impl<W: Write + Seek> McapLogger<W> {
     /// Writes the held events and steps not later than `t`. A NaN time compares as "not
     /// later", so it is written now rather than never.
     fn flush_due(&mut self, t: f64) -> Result<(), LogError> {
-        let not_later = |x: f64| x.partial_cmp(&t) != Some(core::cmp::Ordering::Greater);
-        while let Some(e) = self.stream.events.front().copied() {
-            if !not_later(e.t) {
-                break;
-            }
-            self.stream.events.pop_front();
-            self.log_event(&e)?;
-        }
-        while let Some(s) = self.stream.steps.front().copied() {
-            if !not_later(s.t_start + s.period) {
-                break;
-            }
-            self.stream.steps.pop_front();
-            self.log_step(&s)?;
+        while let Some(d) = self.stream.held.pop_due(t) {
+            self.log_due(d)?;
         }
         Ok(())
     }
 
+    fn log_due(&mut self, d: Due<StepEvent, StepSummary>) -> Result<(), LogError> {
+        match d {
+            Due::Event(e) => self.log_event(&e),
+            Due::Step(s) => self.log_step(&s),
+        }
+    }
     /// Writes the summary section and returns the underlying writer.
     ///
     /// # Errors

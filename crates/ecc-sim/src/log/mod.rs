@@ -45,6 +45,7 @@ mod figure;
 mod file;
 mod logger;
 mod observer;
+pub(crate) mod order;
 pub mod schema;
 
 pub use error::LogError;

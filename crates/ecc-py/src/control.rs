@@ -8,6 +8,7 @@ use ecc_core::control::{
     AnkleRule, AnyController, Controller, EccRatio, EccZmp, EccZmpMode, EnergyFeedback, EnergyTracking,
     Limits, Passive, Status, VirtualGravity,
 };
+use ecc_core::gains::GainTable;
 use numpy::ndarray::Array1;
 use numpy::IntoPyArray;
 use pyo3::prelude::*;
@@ -161,43 +162,36 @@ fn finite_t(t: f64) -> Result<f64> {
     }
 }
 
-/// The gains of a controller by name, as in scenario files.
+/// The gains of a controller by name, from its gain table (`ecc_core::gains`): the names of
+/// scenario files, `Scenario.with_param` and the logs. Non-default limits follow, by their
+/// table's names.
 pub fn gains_of(c: &AnyController) -> Vec<(&'static str, f64)> {
-    let mut g = match c {
-        AnyController::Passive(_) => vec![],
-        AnyController::VirtualGravity(v) => vec![("phi", v.phi())],
-        AnyController::EccRatio(e) => vec![("lambda", e.lambda()), ("mu", e.mu())],
-        AnyController::EnergyTracking(e) => {
-            let (l, mu, es) = e.gains();
-            vec![("lambda_etc", l), ("mu", mu), ("e_star", es)]
-        }
-        AnyController::EnergyFeedback(e) => {
-            let (l, mu, z, e0) = e.gains();
-            vec![("lambda", l), ("mu", mu), ("zeta", z), ("e0", e0)]
-        }
-        AnyController::EccZmp(e) => {
-            let (l, up, um, psi, rule) = e.gains();
-            let mut v = vec![("lambda", l), ("u_plus", up), ("u_minus", um), ("psi", psi)];
-            if let AnkleRule::VirtualTime { t_switch } = rule {
-                v.push(("t_switch", t_switch));
-            }
-            v
-        }
-    };
+    let mut g: Vec<(&'static str, f64)> = c.gain_values().map(|(s, v)| (s.name, v)).collect();
     if !matches!(c, AnyController::Passive(_)) {
         let l = c.limits();
         if l != Limits::default() {
-            g.extend([
-                ("u1_max", l.u_max[0]),
-                ("u2_max", l.u_max[1]),
-                ("denom_min", l.denom_min),
-            ]);
+            g.extend(
+                Limits::SPECS
+                    .iter()
+                    .filter_map(|s| Some((s.name, l.get(s.name)?))),
+            );
         }
     }
     g
 }
 
-/// `EccRatio(lambda_=0.34, mu=10.0)`-style text of a controller.
+/// A gain's name as a Python keyword argument: `lambda` is a keyword of the language, so the
+/// constructors take it as `lambda_` (the only name that differs).
+pub fn py_arg(name: &str) -> &str {
+    if name == "lambda" {
+        "lambda_"
+    } else {
+        name
+    }
+}
+
+/// `EccRatio(lambda_=0.34, mu=10.0)`-style text of a controller: its constructor call, the gains
+/// from the table.
 pub fn controller_repr(c: &AnyController) -> String {
     let class = match c {
         AnyController::Passive(_) => "Passive",
@@ -207,14 +201,13 @@ pub fn controller_repr(c: &AnyController) -> String {
         AnyController::EnergyFeedback(_) => "EnergyFeedback",
         AnyController::EccZmp(_) => "EccZmp",
     };
-    let mut args: Vec<String> = gains_of(c)
-        .into_iter()
-        .filter(|(k, _)| !matches!(*k, "u1_max" | "u2_max" | "denom_min"))
-        .map(|(k, v)| format!("{}={v:?}", if k == "lambda" { "lambda_" } else { k }))
+    let mut args: Vec<String> = c
+        .gain_values()
+        .map(|(s, v)| format!("{}={v:?}", py_arg(s.name)))
         .collect();
     if let AnyController::EccZmp(e) = c {
-        if let (.., AnkleRule::VirtualTime { .. }) = e.gains() {
-            args.push("ankle_rule='virtual_time'".into());
+        if let AnkleRule::VirtualTime { .. } = e.gains().rule {
+            args.push(format!("ankle_rule='{}'", e.gains().rule.name()));
         }
     }
     let l = c.limits();
@@ -244,7 +237,9 @@ impl PyController {
         }
     }
 
-    /// The gains by name (as in scenario files; `lambda` without the underscore).
+    /// The gains by name, from the controller's gain table: the names of scenario files,
+    /// `Scenario.with_param` and the logs (`lambda` without the underscore, `phi_virtual`);
+    /// non-default limits follow.
     #[getter]
     fn gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
@@ -446,27 +441,67 @@ impl PyPassive {
 }
 
 /// Virtual gravity (Asano & Yamakita 2001; Fig. 2): on level ground, the torques of a horizontal
-/// gravity component, so that the walker moves as the passive walker on the virtual slope `phi`
-/// (rad, `|phi| <= 0.35`).
+/// gravity component, so that the walker moves as the passive walker on the virtual slope
+/// `phi_virtual` (rad, `|phi_virtual| <= 0.35`).
+///
+/// `phi` is the deprecated spelling of `phi_virtual` (keyword argument and property), kept so
+/// that code written before the gain table (which named the gain `phi_virtual` everywhere, as
+/// scenario files always did: `phi` is the model's real slope) keeps running, with a
+/// `DeprecationWarning`. A dict key cannot warn, so `gains` has only `phi_virtual`.
 #[pyclass(name = "VirtualGravity", module = "ecc", extends = PyController)]
 pub struct PyVirtualGravity;
 
 #[pymethods]
 impl PyVirtualGravity {
     #[new]
-    #[pyo3(signature = (phi, *, limits = None))]
+    #[pyo3(signature = (phi_virtual = None, *, phi = None, limits = None))]
     fn new(
-        #[pyo3(from_py_with = float)] phi: f64,
+        py: Python<'_>,
+        #[pyo3(from_py_with = float_or_none)] phi_virtual: Option<f64>,
+        #[pyo3(from_py_with = float_or_none)] phi: Option<f64>,
         limits: Option<PyLimits>,
     ) -> Result<PyClassInitializer<Self>> {
-        let c = VirtualGravity::new(phi)?.with_limits(limits_or_default(limits));
+        let slope = match (phi_virtual, phi) {
+            (Some(v), None) => v,
+            (None, Some(v)) => {
+                deprecated_phi(py)?;
+                v
+            }
+            (Some(_), Some(_)) => {
+                return Err(Error::Type(
+                    "VirtualGravity takes `phi_virtual` (or the deprecated `phi`), not both".into(),
+                ))
+            }
+            (None, None) => {
+                return Err(Error::Type(
+                    "VirtualGravity() missing required argument `phi_virtual` (rad)".into(),
+                ))
+            }
+        };
+        let c = VirtualGravity::new(slope)?.with_limits(limits_or_default(limits));
         Ok(sub(AnyController::VirtualGravity(c)).add_subclass(PyVirtualGravity))
     }
-    /// The virtual slope, rad.
+    /// The virtual slope `phi_virtual`, rad.
+    #[getter]
+    fn phi_virtual(slf: PyRef<'_, Self>) -> Result<f64> {
+        Ok(law!(slf, VirtualGravity)?.phi_virtual())
+    }
+    /// Deprecated: `phi_virtual`.
     #[getter]
     fn phi(slf: PyRef<'_, Self>) -> Result<f64> {
-        Ok(law!(slf, VirtualGravity)?.phi())
+        deprecated_phi(slf.py())?;
+        Ok(law!(slf, VirtualGravity)?.phi_virtual())
     }
+}
+
+/// The `DeprecationWarning` of `VirtualGravity`'s `phi`.
+fn deprecated_phi(py: Python<'_>) -> PyResult<()> {
+    PyErr::warn(
+        py,
+        py.get_type::<pyo3::exceptions::PyDeprecationWarning>().as_any(),
+        c"VirtualGravity: `phi` is deprecated, use `phi_virtual` (the gain's name in scenario files and `gains`)",
+        1,
+    )
 }
 
 /// Energy Constraint Control with a constant torque ratio (Eq. 28): `dE/dt = lambda_` (J/s)
@@ -519,12 +554,12 @@ impl PyEnergyTracking {
     /// The gain `lambda_etc`, 1/s.
     #[getter]
     fn lambda_etc(slf: PyRef<'_, Self>) -> Result<f64> {
-        Ok(law!(slf, EnergyTracking)?.gains().0)
+        Ok(law!(slf, EnergyTracking)?.gains().lambda_etc)
     }
     /// The torque ratio `mu`.
     #[getter]
     fn mu(slf: PyRef<'_, Self>) -> Result<f64> {
-        Ok(law!(slf, EnergyTracking)?.gains().1)
+        Ok(law!(slf, EnergyTracking)?.gains().mu)
     }
     /// The reference energy `E*`, J.
     #[getter]
@@ -556,12 +591,12 @@ impl PyEnergyFeedback {
     /// `lambda`, J/s.
     #[getter]
     fn lambda_(slf: PyRef<'_, Self>) -> Result<f64> {
-        Ok(law!(slf, EnergyFeedback)?.gains().0)
+        Ok(law!(slf, EnergyFeedback)?.gains().lambda)
     }
     /// The torque ratio `mu`.
     #[getter]
     fn mu(slf: PyRef<'_, Self>) -> Result<f64> {
-        Ok(law!(slf, EnergyFeedback)?.gains().1)
+        Ok(law!(slf, EnergyFeedback)?.gains().mu)
     }
     /// The feedback gain `zeta`, 1/s.
     #[getter]
@@ -571,7 +606,7 @@ impl PyEnergyFeedback {
     /// `E_d(0)`, J.
     #[getter]
     fn e0(slf: PyRef<'_, Self>) -> Result<f64> {
-        Ok(law!(slf, EnergyFeedback)?.gains().3)
+        Ok(law!(slf, EnergyFeedback)?.gains().e0)
     }
     /// The reference energy `E_d` at time `t` (Eq. 33), J, from the current step's start.
     fn reference_energy(slf: PyRef<'_, Self>, #[pyo3(from_py_with = float)] t: f64) -> Result<f64> {
@@ -635,27 +670,27 @@ impl PyEccZmp {
     /// `lambda`, J/s.
     #[getter]
     fn lambda_(slf: PyRef<'_, Self>) -> Result<f64> {
-        Ok(law!(slf, EccZmp)?.gains().0)
+        Ok(law!(slf, EccZmp)?.gains().lambda)
     }
     /// `u⁺`, N·m.
     #[getter]
     fn u_plus(slf: PyRef<'_, Self>) -> Result<f64> {
-        Ok(law!(slf, EccZmp)?.gains().1)
+        Ok(law!(slf, EccZmp)?.gains().u_plus)
     }
     /// `u⁻`, N·m.
     #[getter]
     fn u_minus(slf: PyRef<'_, Self>) -> Result<f64> {
-        Ok(law!(slf, EccZmp)?.gains().2)
+        Ok(law!(slf, EccZmp)?.gains().u_minus)
     }
     /// The switching angle `psi`, rad.
     #[getter]
     fn psi(slf: PyRef<'_, Self>) -> Result<f64> {
-        Ok(law!(slf, EccZmp)?.gains().3)
+        Ok(law!(slf, EccZmp)?.gains().psi)
     }
     /// `"power"` or `"virtual_time"`.
     #[getter]
     fn ankle_rule(slf: PyRef<'_, Self>) -> Result<&'static str> {
-        Ok(match law!(slf, EccZmp)?.gains().4 {
+        Ok(match law!(slf, EccZmp)?.gains().rule {
             AnkleRule::Power => "power",
             AnkleRule::VirtualTime { .. } => "virtual_time",
         })
@@ -663,7 +698,7 @@ impl PyEccZmp {
     /// `T` of the virtual-time rule, s (`None` for the power rule).
     #[getter]
     fn t_switch(slf: PyRef<'_, Self>) -> Result<Option<f64>> {
-        Ok(match law!(slf, EccZmp)?.gains().4 {
+        Ok(match law!(slf, EccZmp)?.gains().rule {
             AnkleRule::Power => None,
             AnkleRule::VirtualTime { t_switch } => Some(t_switch),
         })

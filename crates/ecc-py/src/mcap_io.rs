@@ -89,6 +89,7 @@ fn log_meta(
     let mut meta = LogMeta::new(name.unwrap_or(&sc.name), controller_repr(&sc.controller))
         .with_param("description", &sc.description)
         .with_param("law", sc.controller.name())
+        .with_controller(&sc.controller)
         .with_param("duration_s", sc.sim.duration)
         .with_param("h_s", sc.sim.h)
         .with_param("record_every", sc.sim.record_every)

@@ -134,3 +134,53 @@ fn broadcasting_rows() {
     ));
     assert!(broadcast(&[("theta", 5, true), ("dtheta", 4, true)]).is_err());
 }
+
+/// `Controller.gains` and `repr` read the gain table: the same names as scenario files, the
+/// command line and the logs (`lambda_` only where Python's keyword forces it), so that the
+/// bindings cannot drift from the table again.
+#[test]
+fn gains_and_repr_list_the_gain_table() -> Result<(), ecc_core::error::ParamError> {
+    use crate::control::py_arg;
+    use ecc_core::control::{EnergyTracking, VirtualGravity};
+    use ecc_core::gains::GainTable;
+    let l = Limits::new(5.0, 6.0, 1e-3)?;
+    let all = [
+        AnyController::Passive(Passive),
+        AnyController::VirtualGravity(VirtualGravity::new(0.05)?),
+        AnyController::EccRatio(EccRatio::new(0.34, 10.0)?.with_limits(l)),
+        AnyController::EnergyTracking(EnergyTracking::new(10.0, 10.0, 22.0)?),
+        AnyController::EnergyFeedback(EnergyFeedback::new(0.34, 10.0, 1.0, 21.8575)?),
+        AnyController::EccZmp(EccZmp::fig5()),
+        AnyController::EccZmp(EccZmp::new(
+            0.07,
+            0.15,
+            -0.05,
+            0.05,
+            AnkleRule::VirtualTime { t_switch: 0.1 },
+        )?),
+    ];
+    for c in all {
+        let mut want: Vec<&str> = c.gain_specs().iter().map(|s| s.name).collect();
+        let repr_want: Vec<String> = c
+            .gain_values()
+            .map(|(s, v)| format!("{}={v:?}", py_arg(s.name)))
+            .collect();
+        if c.limits() != Limits::default() && !matches!(c, AnyController::Passive(_)) {
+            want.extend(Limits::SPECS.iter().map(|s| s.name));
+        }
+        let got: Vec<&str> = gains_of(&c).iter().map(|(k, _)| *k).collect();
+        assert_eq!(got, want, "{}", c.name());
+        for (k, v) in gains_of(&c) {
+            assert_eq!(Some(v), c.get(k).or_else(|| c.limits().get(k)), "{k}");
+        }
+        let r = controller_repr(&c);
+        let args = r.split_once('(').map(|(_, a)| a).unwrap_or_default();
+        assert!(args.starts_with(&repr_want.join(", ")), "{r} vs {repr_want:?}");
+    }
+    assert_eq!(
+        controller_repr(&AnyController::VirtualGravity(VirtualGravity::new(0.05)?)),
+        "VirtualGravity(phi_virtual=0.05)"
+    );
+    assert_eq!(py_arg("lambda"), "lambda_");
+    Ok(())
+}

@@ -56,7 +56,7 @@ def test_param_error_attributes() -> None:
         (lambda: ecc.EccZmp(0.07, -0.15, -0.05, 0.05), "u_plus"),
         (lambda: ecc.EccZmp(0.07, 0.15, 0.05, 0.05), "u_minus"),
         (lambda: ecc.EccZmp(0.07, 0.15, -0.05, 0.05, ankle_rule="virtual_time", t_switch=-1.0), "t_switch"),
-        (lambda: ecc.VirtualGravity(1.0), "phi"),
+        (lambda: ecc.VirtualGravity(1.0), "phi_virtual"),
         (lambda: ecc.Limits(u1_max=0.0), "u1_max"),
         (lambda: ecc.Limits(denom_min=NAN), "denom_min"),
         (lambda: ecc.SimConfig(h=1.0), "h"),

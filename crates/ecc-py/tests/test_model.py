@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import pickle
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -234,3 +235,52 @@ def test_result_arrays_are_read_only() -> None:
     ev = r.events[0]
     assert ev.t > 0 and ev.pre_theta.shape == (2,)
     np.testing.assert_array_equal(r.theta_final, r.theta[-1])
+
+
+def _every_controller() -> list[ecc.Controller]:
+    return [
+        ecc.Passive(),
+        ecc.VirtualGravity(0.05),
+        ecc.EccRatio(0.34, 10.0, limits=ecc.Limits(5.0, 6.0, 1e-3)),
+        ecc.EnergyTracking(10.0, 10.0, 22.0),
+        ecc.EnergyFeedback(0.34, 10.0, 1.0, 21.8575),
+        ecc.EccZmp.fig5(),
+        ecc.EccZmp(0.07, 0.15, -0.05, 0.05, ankle_rule="virtual_time", t_switch=0.1),
+    ]
+
+
+def test_gains_are_the_scenario_files_names(tmp_path: Path) -> None:
+    """`gains` names what a scenario file, `with_param` and the log's metadata name."""
+    for c in _every_controller():
+        toml = f'[controller]\nlaw = "{c.law}"\n' + "".join(f"{k} = {v!r}\n" for k, v in c.gains.items())
+        if isinstance(c, ecc.EccZmp):
+            toml += f'ankle_rule = "{c.ankle_rule}"\n'
+        toml += "[initial]\ntheta = [-0.2, 0.2]\ndtheta = [0.9, 0.8]\n[sim]\nduration = 0.2\n"
+        sc = ecc.Scenario.from_toml(toml, "g")
+        assert sc.controller.gains == c.gains and repr(sc.controller) == repr(c), toml
+        for k, v in c.gains.items():
+            if k not in ("u1_max", "u2_max", "denom_min"):
+                assert sc.with_param(k, v).controller.gains == c.gains, k
+        log = tmp_path / f"{c.law}.mcap"
+        ecc.simulate_to_file(sc, log)
+        params = ecc.read_mcap(log).metadata["ecc.params"]
+        for k, v in c.gains.items():
+            assert params[k] == repr(v).removesuffix(".0"), (k, params)
+    # The repr is the constructor call.
+    for c in _every_controller():
+        assert repr(eval(repr(c), vars(ecc))) == repr(c)
+
+
+def test_virtual_gravity_phi_is_a_deprecated_spelling() -> None:
+    c = ecc.VirtualGravity(0.05)
+    assert c.phi_virtual == 0.05 and c.gains == {"phi_virtual": 0.05}
+    assert repr(c) == "VirtualGravity(phi_virtual=0.05)"
+    assert repr(ecc.VirtualGravity(phi_virtual=0.05)) == repr(c)
+    with pytest.warns(DeprecationWarning, match="phi_virtual"):
+        assert repr(ecc.VirtualGravity(phi=0.05)) == repr(c)
+    with pytest.warns(DeprecationWarning, match="phi_virtual"):
+        assert c.phi == 0.05
+    with pytest.raises(TypeError, match="phi_virtual"):
+        ecc.VirtualGravity()
+    with pytest.raises(TypeError, match="not both"):
+        ecc.VirtualGravity(0.05, phi=0.05)

@@ -310,7 +310,12 @@ class Passive(Controller):
 
 @final
 class VirtualGravity(Controller):
-    def __new__(cls, phi: float, *, limits: Optional[Limits] = None) -> VirtualGravity: ...
+    # `phi` (keyword and property) is the deprecated spelling of `phi_virtual`: it warns.
+    def __new__(
+        cls, phi_virtual: Optional[float] = None, *, phi: Optional[float] = None, limits: Optional[Limits] = None
+    ) -> VirtualGravity: ...
+    @property
+    def phi_virtual(self) -> float: ...
     @property
     def phi(self) -> float: ...
 

@@ -398,7 +398,10 @@ fn bad_kneed_files_name_the_problem() {
         (ok.replace("\nmu = 4\n", "\nmu = -4\n"), "controller.mu"),
         (ok.replace("\nmu = 4\n", "\nmu = \"four\"\n"), "controller.mu"),
         (ok.replace("lambda = 5.0\n", ""), "controller.lambda"),
-        (ok.replace("\nmu = 4\n", "\nmu = 4\nzeta = 1.0\n"), "controller.zeta"),
+        (
+            ok.replace("\nmu = 4\n", "\nmu = 4\nzeta = 1.0\n"),
+            "controller.zeta",
+        ),
         (
             ok.replace("\nmu = 4\n", "\nmu = 4\nbogus = 1.0\n"),
             "unknown field `bogus`",

@@ -12,6 +12,7 @@ use crate::convert::{
 use crate::errors::{Error, Result};
 use crate::model::PyGroundReaction;
 use ecc_core::control::Limits;
+use ecc_core::gains::GainTable;
 use ecc_core::kneed::{self as kn, KneedController, KneedEcc};
 use ecc_core::model::kneed::{KneedKinematics, KneedModel, KneedParams, KneedState};
 use nalgebra::{Matrix3, Vector2, Vector3};
@@ -865,7 +866,12 @@ pub fn kneed_ecc_repr(c: &KneedEcc) -> String {
     } else {
         String::new()
     };
-    format!("KneedEcc(lambda_={:?}, mu={:?}{lim})", c.lambda(), c.mu())
+    // The gains from the controller's table, as the compass controllers' `repr`.
+    let args: Vec<String> = c
+        .gain_values()
+        .map(|(s, v)| format!("{}={v:?}", crate::control::py_arg(s.name)))
+        .collect();
+    format!("KneedEcc({}{lim})", args.join(", "))
 }
 
 #[pymethods]
@@ -914,14 +920,19 @@ impl PyKneedEcc {
     /// The gains by name (`lambda` without the underscore, as in the compass's `gains`).
     #[getter]
     fn gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        // The gain table's names (`lambda`, `mu`), then the limits when they are not the
+        // defaults, as `Controller.gains`.
         let d = PyDict::new(py);
-        d.set_item("lambda", self.inner.lambda())?;
-        d.set_item("mu", self.inner.mu())?;
+        for (s, v) in self.inner.gain_values() {
+            d.set_item(s.name, v)?;
+        }
         let l = self.inner.limits();
         if l != Limits::default() {
-            d.set_item("u1_max", l.u_max[0])?;
-            d.set_item("u2_max", l.u_max[1])?;
-            d.set_item("denom_min", l.denom_min)?;
+            for s in Limits::SPECS.iter() {
+                if let Some(v) = l.get(s.name) {
+                    d.set_item(s.name, v)?;
+                }
+            }
         }
         Ok(d)
     }

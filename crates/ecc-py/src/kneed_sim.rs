@@ -16,8 +16,7 @@ use crate::convert::{array1, array2, float, float_or_none, freeze, rows, ArrayIn
 use crate::errors::{exc, with_attrs, Error, Result};
 use crate::kneed::{arr3, kneed_ecc_repr, PyKneedEcc, PyKneedModel, PyKneedParams, DTHETA3, THETA3};
 use crate::sim::{apply_overrides, fspath, PySimConfig};
-use ecc_core::kneed::KneedEcc;
-use ecc_core::model::kneed::{KneedModel, KneedState};
+use ecc_core::model::kneed::KneedState;
 use ecc_sim_kneed::{Case, EventData, MapFailure, OutcomeData, RunData, StepData};
 use numpy::ndarray::{Array1, Array2};
 use numpy::IntoPyArray;

@@ -353,7 +353,7 @@ fn list(w: &mut impl Write) -> Result<(), CliError> {
     out!(w, "");
     out!(
         w,
-        "Or pass a TOML scenario file (format: crates/ecc-sim/src/scenario.rs)."
+        "Or pass a TOML scenario file of either walker (format: docs/scenarios.md, Scenario files)."
     );
     Ok(())
 }

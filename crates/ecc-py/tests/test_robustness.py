@@ -94,22 +94,35 @@ def test_ctrl_c_interrupts_long_calls_promptly(call: str, tmp_path: Path) -> Non
 
 def test_no_panic_crosses_into_python_under_a_storm_of_interrupts() -> None:
     """SIGALRM every millisecond raising KeyboardInterrupt while results are converted to
-    numpy: only KeyboardInterrupt (or success) ever comes out, never PanicException."""
+    numpy: only KeyboardInterrupt (or success) ever comes out, never PanicException.
+
+    The handler raises only while armed, inside the `try`, and disarms itself when it raises: a
+    Python handler runs at any bytecode boundary, and one that raised on the boundary where the
+    `try` block is left, or inside the `except` clause, would escape the script's own bookkeeping
+    (the process then dies of the next SIGALRM, returncode -14) — a race of the script, not of
+    the bindings, seen once in CI."""
     script = textwrap.dedent(
         """
         import signal, sys
         import ecc
+        armed = False
         def handler(signum, frame):
-            raise KeyboardInterrupt
+            global armed
+            if armed:
+                armed = False
+                raise KeyboardInterrupt
         signal.signal(signal.SIGALRM, handler)
         kinds = {}
         signal.setitimer(signal.ITIMER_REAL, 0.001, 0.001)
         for i in range(300):
             try:
+                armed = True
                 r = ecc.simulate("fig7", duration=0.05)
                 r.theta.sum()
+                armed = False
                 kinds["ok"] = kinds.get("ok", 0) + 1
             except BaseException as e:
+                armed = False
                 name = type(e).__name__
                 kinds[name] = kinds.get(name, 0) + 1
         signal.setitimer(signal.ITIMER_REAL, 0, 0)
@@ -121,6 +134,8 @@ def test_no_panic_crosses_into_python_under_a_storm_of_interrupts() -> None:
     print(r.stdout)
     assert "PanicException" not in r.stdout + r.stderr, r.stdout + r.stderr
     assert r.returncode == 0, r.stdout + r.stderr
+    # The storm did land inside the calls (one in 25 or so: a 50 ms walk takes about 1 ms).
+    assert "'KeyboardInterrupt'" in r.stdout, r.stdout
 
 
 # ---------------------------------------------------------------------------------------------

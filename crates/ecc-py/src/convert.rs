@@ -348,6 +348,10 @@ pub mod num_bounds {
         const MIN_TEXT: &'static str = "0";
         const MAX_TEXT: &'static str = "4294967295";
     }
+    impl Bounded for u64 {
+        const MIN_TEXT: &'static str = "0";
+        const MAX_TEXT: &'static str = "2**64 - 1";
+    }
     impl Bounded for u8 {
         const MIN_TEXT: &'static str = "0";
         const MAX_TEXT: &'static str = "255";

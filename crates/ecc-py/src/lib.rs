@@ -17,6 +17,7 @@
 //! | [`mcap_io`] | `write_mcap`, `read_mcap`, `McapLog` |
 //! | [`kneed`] | `KneedParams`, `KneedModel` (M, C, g, energies, kinematics, knee strike, heel strike), `KneeStrike`, `KneedHeelStrike`, `KneedEcc` |
 //! | [`kneed_sim`] | `KneedScenario`, `KneedSimResult`, `KneedEvent`, `KneedStepSummary`, `KneedOutcome`; the kneed branches of `simulate` and `fixed_point` |
+//! | [`scale`] | `cycle`, `bifurcation`, `locate_doublings`, `basin`, `mfpt`, `mfpt_estimate`, `design_map` (on every core; `ecc.dask` on a cluster) |
 //! | [`errors`] | `ParamError`, `StateError`, `ScenarioError`, `PoincareError`, `LogError` |
 #![warn(missing_docs)]
 #![deny(unsafe_code)]
@@ -32,6 +33,7 @@ pub mod kneed_sim;
 pub mod mcap_io;
 pub mod model;
 pub mod params;
+pub mod scale;
 pub mod sim;
 
 use pyo3::prelude::*;
@@ -51,6 +53,13 @@ fn _ecc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     drop(numpy::PyArray1::<f64>::zeros(py, 0, false));
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     errors::register(m)?;
+    m.add_function(wrap_pyfunction!(scale::py_cycle, m)?)?;
+    m.add_function(wrap_pyfunction!(scale::py_bifurcation, m)?)?;
+    m.add_function(wrap_pyfunction!(scale::py_locate_doublings, m)?)?;
+    m.add_function(wrap_pyfunction!(scale::py_basin, m)?)?;
+    m.add_function(wrap_pyfunction!(scale::py_mfpt, m)?)?;
+    m.add_function(wrap_pyfunction!(scale::py_mfpt_estimate, m)?)?;
+    m.add_function(wrap_pyfunction!(scale::py_design_map, m)?)?;
     m.add_class::<params::PyCompassParams>()?;
     m.add_class::<params::PyParamSpec>()?;
     m.add_class::<model::PyCompassModel>()?;

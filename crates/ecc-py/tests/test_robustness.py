@@ -27,6 +27,8 @@ from mcap.reader import make_reader
 
 import ecc
 
+REPO = Path(__file__).resolve().parents[3]
+
 # ---------------------------------------------------------------------------------------------
 # Ctrl-C
 
@@ -38,7 +40,13 @@ CHILD = textwrap.dedent(
     import ecc
     call = sys.argv[1]
     out = sys.argv[2]
+    g = sys.argv[3]
+    grid = np.linspace(0.3, 0.8, 400), np.linspace(0.6, 1.6, 400)
     calls = {
+        "basin": lambda: ecc.basin(g, *grid),
+        "bifurcation": lambda: ecc.bifurcation(g, "phi", np.linspace(0.04, 0.09, 4000)),
+        "mfpt": lambda: ecc.mfpt(g, [0.0, 0.001], rollouts=100000, cap=10000),
+        "design_map": lambda: ecc.design_map("fig7", "lambda", np.linspace(0.2, 0.5, 100), "mu", np.linspace(5, 15, 100)),
         "simulate": lambda: ecc.simulate("fig7", duration=1e5, record_every=0),
         "simulate_recorded": lambda: ecc.simulate("fig7", duration=2e4),
         "fixed_point": lambda: ecc.fixed_point("fig7", warmup=100000),
@@ -49,7 +57,10 @@ CHILD = textwrap.dedent(
     t0 = time.perf_counter()
     try:
         calls[call]()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
+        partial = getattr(e, "partial", None)
+        if partial is not None:
+            print(f"partial complete={partial['complete']}", flush=True)
         print(f"KeyboardInterrupt after {time.perf_counter() - t0:.3f} s at {time.time():.6f}", flush=True)
         sys.exit(0)
     print(f"completed after {time.perf_counter() - t0:.3f} s", flush=True)
@@ -58,12 +69,15 @@ CHILD = textwrap.dedent(
 )
 
 
-@pytest.mark.parametrize("call", ["simulate", "simulate_recorded", "fixed_point", "sweep", "simulate_to_file"])
+SCALE = ["basin", "bifurcation", "mfpt", "design_map"]
+
+
+@pytest.mark.parametrize("call", ["simulate", "simulate_recorded", "fixed_point", "sweep", "simulate_to_file", *SCALE])
 def test_ctrl_c_interrupts_long_calls_promptly(call: str, tmp_path: Path) -> None:
     out = tmp_path / "run.mcap"
     out.write_bytes(b"previous")
     p = subprocess.Popen(
-        [sys.executable, "-c", CHILD, call, str(out)],
+        [sys.executable, "-c", CHILD, call, str(out), str(REPO / "scenarios" / "goswami.toml")],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -77,16 +91,20 @@ def test_ctrl_c_interrupts_long_calls_promptly(call: str, tmp_path: Path) -> Non
     p.send_signal(signal.SIGINT)
     stdout, stderr = p.communicate(timeout=120)
     gone = time.perf_counter() - t0
-    caught = float(stdout.split()[-1]) if stdout.startswith("KeyboardInterrupt") else math.nan
+    caught = float(stdout.split()[-1]) if "KeyboardInterrupt" in stdout else math.nan
     print(
         f"{call}: KeyboardInterrupt raised {(caught - sent) * 1e3:.1f} ms after SIGINT, "
         f"process gone after {gone * 1e3:.1f} ms"
     )
     assert "PanicException" not in stderr, stderr
     assert p.returncode == 0, f"{stdout}\n{stderr}"
-    assert stdout.startswith("KeyboardInterrupt after"), stdout
+    last = stdout.strip().splitlines()[-1]
+    assert last.startswith("KeyboardInterrupt after"), stdout
     # Not completed: the call would have taken far longer than the time it ran.
-    assert float(stdout.split()[2]) < 10.0, stdout
+    assert float(last.split()[2]) < 10.0, stdout
+    if call in SCALE:
+        # The analyses at scale hand the table computed so far to the exception.
+        assert stdout.startswith("partial complete=False"), stdout
     if call == "simulate_to_file":
         assert sorted(f.name for f in tmp_path.iterdir()) == ["run.mcap"], "no temporary file"
         assert out.read_bytes() == b"previous", "the existing file is left as it was"

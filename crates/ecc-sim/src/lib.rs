@@ -5,6 +5,7 @@
 //! paper's figures as named scenarios ([`scenario`]).
 #![warn(missing_docs)]
 
+pub mod analysis;
 pub mod event;
 pub mod hybrid;
 pub mod kneed;

@@ -145,15 +145,47 @@ pub fn return_map_interruptible<M: Walker<C>, C: Clone>(
     x: &SectionPoint,
     interrupted: &mut dyn FnMut() -> bool,
 ) -> Result<Return, MapErrorOf<M>> {
+    let x0 = model.state_from_section(x);
+    let r = step_from_state(model, ctrl, cfg, &x0, interrupted)?;
+    Ok(Return {
+        x_next: M::section_of(&r.post),
+        period: r.period,
+        length: r.length,
+    })
+}
+
+/// One step of a walker from any state: the post-impact state of the next heel strike (not
+/// relabelled onto a section of the model's slope, so that the next step may be walked on other
+/// ground: [`crate::analysis::terrain`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateReturn<S> {
+    /// The state just after the heel strike (relabelled: the new stance leg first).
+    pub post: S,
+    /// Time to the heel strike, s.
+    pub period: f64,
+    /// Step length at the strike, m.
+    pub length: f64,
+}
+
+/// Walks from `x0` (any state; a post-impact one for a step) to the next heel strike, asking
+/// `interrupted` as [`return_map_interruptible`] does: the return map without its section
+/// coordinates.
+///
+/// # Errors
+/// As [`return_map_interruptible`].
+pub fn step_from_state<M: Walker<C>, C: Clone>(
+    model: &M,
+    ctrl: &C,
+    cfg: &SimConfig,
+    x0: &M::State,
+    interrupted: &mut dyn FnMut() -> bool,
+) -> Result<StateReturn<M::State>, MapErrorOf<M>> {
     // Once per map as well: one map is a step (~800 grid steps), fewer than the interval below,
     // and Newton or a sweep evaluates thousands of them.
     if interrupted() {
         return Err(MapError::Interrupted);
     }
-    let x0 = model.state_from_section(x);
-    let mut sim = model
-        .start(cfg, ctrl.clone(), 0.0, &x0)
-        .map_err(MapError::Param)?;
+    let mut sim = model.start(cfg, ctrl.clone(), 0.0, x0).map_err(MapError::Param)?;
     let mut n: u64 = 0;
     loop {
         if sim.t() >= cfg.duration {
@@ -172,8 +204,8 @@ pub fn return_map_interruptible<M: Walker<C>, C: Clone>(
                 if let Some(o) = sim.ended() {
                     return Err(MapError::NoReturn(o));
                 }
-                return Ok(Return {
-                    x_next: M::section_of(ev.post()),
+                return Ok(StateReturn {
+                    post: *ev.post(),
                     period: ev.t(),
                     length: model.step_length(ev.pre()),
                 });

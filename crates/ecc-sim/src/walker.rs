@@ -107,11 +107,11 @@ pub trait Series: Debug + Clone + Default + PartialEq {
 /// A walker: its state, section, and what its records hold. Implemented by the model types.
 pub trait WalkerModel: Copy + Debug + PartialEq {
     /// The configuration and velocities.
-    type State: Copy + Debug + PartialEq;
+    type State: Copy + Debug + PartialEq + Send + Sync;
     /// An event of the hybrid run.
     type Event: WalkEvent<State = Self::State>;
     /// Why a run ended.
-    type Outcome: WalkOutcome;
+    type Outcome: WalkOutcome + Send + Sync;
     /// The mode the run ended in (the compass: the controller's mode index; the kneed biped: its
     /// Fig. 11 phase).
     type Mode: Copy + Debug + PartialEq;

@@ -7,7 +7,9 @@ of the paper (``Passive``, ``VirtualGravity``, ``EccRatio``, ``EnergyTracking``,
 analysis (``fixed_point``, ``jacobian``, ``sweep``) and MCAP logs (``write_mcap``,
 ``read_mcap``); and the kneed biped of §6 (``KneedModel``: M, C, g, energies, the knee strike
 of Eqs. 41–43 and the heel strike; ``KneedEcc``, Eq. 40; ``simulate("fig12")`` and
-``fixed_point("fig12")``, whose states have three angles). Everything is computed by the Rust
+``fixed_point("fig12")``, whose states have three angles); the analyses at scale of either
+walker on every core (``bifurcation``, ``basin``, ``mfpt``, ``design_map``, ``cycle``; ``ecc.dask``
+runs them on a Dask cluster). Everything is computed by the Rust
 crates ecc-core and ecc-sim; this package only converts arguments (numpy in, numpy out). Long
 computations release the GIL.
 
@@ -68,8 +70,15 @@ from ecc._ecc import (
     Sweep,
     VirtualGravity,
     __version__,
+    basin,
+    bifurcation,
+    cycle,
+    design_map,
     fixed_point,
     jacobian,
+    locate_doublings,
+    mfpt,
+    mfpt_estimate,
     read_mcap,
     return_map,
     simulate_to_file,
@@ -132,8 +141,15 @@ __all__ = [
     "Sweep",
     "VirtualGravity",
     "__version__",
+    "basin",
+    "bifurcation",
+    "cycle",
+    "design_map",
     "fixed_point",
     "jacobian",
+    "locate_doublings",
+    "mfpt",
+    "mfpt_estimate",
     "read_mcap",
     "simulate_to_file",
     "return_map",

@@ -6,7 +6,7 @@ of a batch arrays with a leading dimension ``n``.
 """
 
 import os
-from typing import Any, Literal, Optional, Union, final, overload
+from typing import Any, Literal, Optional, TypedDict, Union, final, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -22,6 +22,13 @@ _ScenarioLike = Union["Scenario", str, "os.PathLike[str]"]
 _KneedScenarioLike = Union["KneedScenario", Literal["fig12"]]
 
 __all__ = [
+    "basin",
+    "bifurcation",
+    "cycle",
+    "design_map",
+    "locate_doublings",
+    "mfpt",
+    "mfpt_estimate",
     "CompassModel",
     "CompassParams",
     "ControlOutput",
@@ -1226,3 +1233,147 @@ def simulate_to_file(
 ) -> Outcome: ...
 def read_mcap(path: _Path) -> McapLog: ...
 def write_file(path: _Path, data: bytes, /) -> None: ...
+
+# ---------------------------------------------------------------------------------------------
+# Analyses at scale (ecc_sim::analysis): tables as dicts of numpy arrays, on every core.
+
+_AnyScenario = Union[_ScenarioLike, KneedScenario]
+_I = NDArray[np.int64]
+
+class _CycleTable(TypedDict):
+    k: int
+    points: _F
+    multipliers: NDArray[np.complex128]
+    spectral_radius: float
+    duration: float
+
+class _Doubling(TypedDict):
+    k: int
+    value: Optional[float]
+    bracket: tuple[float, float]
+    multipliers: tuple[float, float]
+    bisections: int
+    note: str
+
+class _BifurcationTable(TypedDict):
+    param: str
+    value: _F
+    status: tuple[str, ...]
+    period: _I
+    fell_after: _I
+    why: tuple[Optional[str], ...]
+    point_row: _I
+    step_period: _F
+    length: _F
+    x: _F
+    doublings: list[_Doubling]
+    complete: bool
+
+class _BasinTable(TypedDict):
+    fate: NDArray[np.int8]
+    steps: NDArray[np.uint32]
+    why: tuple[Optional[str], ...]
+    cycle: _F
+    fixed: tuple[int, float]
+    cells: tuple[int, int]
+    complete: bool
+
+class _MfptTable(TypedDict):
+    sigma: _F
+    rollouts: _I
+    falls: _I
+    steps: _I
+    mfpt: _F
+    mfpt_lo: _F
+    mfpt_hi: _F
+    rollout_steps: _I
+    rollout_fell: NDArray[np.bool_]
+    rollouts_range: tuple[int, int]
+    complete: bool
+
+class _DesignTable(TypedDict):
+    x: _F
+    y: _F
+    status: tuple[str, ...]
+    why: tuple[str, ...]
+    speed: _F
+    period: _F
+    length: _F
+    spectral_radius: _F
+    max_abs_u1: _F
+    max_abs_u2: _F
+    zmp_min: _F
+    zmp_max: _F
+    cost_of_transport: _F
+    mfpt: _F
+    rows: tuple[int, int]
+    complete: bool
+
+def cycle(scenario: _AnyScenario, /, *, transient: int = 200, window: int = 64, tol: float = 1e-6) -> _CycleTable: ...
+def bifurcation(
+    scenario: _AnyScenario,
+    param: str,
+    values: ArrayLike,
+    /,
+    *,
+    transient: int = 200,
+    window: int = 64,
+    tol: float = 1e-6,
+    locate: bool = True,
+    threads: Optional[int] = None,
+) -> _BifurcationTable: ...
+def locate_doublings(
+    scenario: _AnyScenario,
+    param: str,
+    value: ArrayLike,
+    status: list[str],
+    period: list[int],
+    x: ArrayLike,
+    /,
+    *,
+    threads: Optional[int] = None,
+) -> list[_Doubling]: ...
+def basin(
+    scenario: _AnyScenario,
+    xs: ArrayLike,
+    ys: ArrayLike,
+    /,
+    *,
+    axes: tuple[int, int] = (0, 1),
+    fixed: Optional[float] = None,
+    max_steps: int = 30,
+    conv_tol: float = 1e-3,
+    cycle: Optional[ArrayLike] = None,
+    cells: Optional[tuple[int, int]] = None,
+    threads: Optional[int] = None,
+) -> _BasinTable: ...
+def mfpt(
+    scenario: _AnyScenario,
+    sigmas: ArrayLike,
+    /,
+    *,
+    rollouts: int = 200,
+    cap: int = 1000,
+    seed: int = 1,
+    start: Optional[ArrayLike] = None,
+    rollouts_range: Optional[tuple[int, int]] = None,
+    level: float = 0.95,
+    threads: Optional[int] = None,
+) -> _MfptTable: ...
+def mfpt_estimate(falls: int, steps: int, /, level: float = 0.95) -> tuple[float, float, float]: ...
+def design_map(
+    scenario: _AnyScenario,
+    x_param: str,
+    xs: ArrayLike,
+    y_param: str,
+    ys: ArrayLike,
+    /,
+    *,
+    warmup: int = 20,
+    mfpt_sigma: Optional[float] = None,
+    rollouts: int = 50,
+    cap: int = 500,
+    seed: int = 1,
+    rows: Optional[tuple[int, int]] = None,
+    threads: Optional[int] = None,
+) -> _DesignTable: ...

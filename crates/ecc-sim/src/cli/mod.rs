@@ -5,12 +5,14 @@
 //! |---|---|
 //! | [`run`] | `ecc-sim run`: simulate, per-step table, MCAP log, CSV time series |
 //! | [`limit_cycle`] | `ecc-sim fixed-point` and `ecc-sim sweep`: Poincaré analysis |
+//! | [`analysis`] | `ecc-sim bifurcation`, `basin`, `mfpt`, `design-map`: analyses on every core |
 //! | [`output`] | table formatting, output-path checks, atomic CSV files, progress indicators |
 //!
 //! Exit codes: 0 for a completed command — a fall is a result and is printed, not an error;
 //! 1 when `fixed-point` finds no fixed point; 2 for bad input (unknown scenario, invalid TOML
 //! file, invalid option value, unwritable output path), with one `error: ...` line on stderr.
 
+mod analysis;
 mod interrupt;
 mod kneed;
 mod limit_cycle;
@@ -66,6 +68,21 @@ enum Command {
     /// Follow the fixed point while one parameter varies (continuation), with its stability.
     #[command(after_help = AFTER_HELP)]
     Sweep(SweepArgs),
+    /// Bifurcation diagram over one parameter: the period of the gait per value, every period
+    /// doubling located and confirmed by its multiplier crossing -1 (CSV + PNG).
+    #[command(after_help = AFTER_HELP)]
+    Bifurcation(analysis::BifurcationArgs),
+    /// Basin of attraction of the gait on a grid of post-impact states (CSV + PNG).
+    #[command(after_help = AFTER_HELP)]
+    Basin(analysis::BasinArgs),
+    /// Mean first-passage time (steps to a fall) on rough ground, per slope roughness, for one
+    /// or more scenarios side by side (CSV + PNG).
+    #[command(after_help = AFTER_HELP)]
+    Mfpt(analysis::MfptArgs),
+    /// Design map over two parameters: speed, period, stability, torques, ZMP range, cost of
+    /// transport, MFPT (CSV + PNG).
+    #[command(name = "design-map", after_help = AFTER_HELP)]
+    DesignMap(analysis::DesignArgs),
     /// List the named scenarios.
     List,
 }
@@ -314,6 +331,10 @@ pub fn main() -> ExitCode {
         Command::Run(a) => run::run(&a, &mut stdout),
         Command::FixedPoint(a) => limit_cycle::fixed_point(&a, &mut stdout),
         Command::Sweep(a) => limit_cycle::sweep(&a, &mut stdout),
+        Command::Bifurcation(a) => analysis::bifurcation(&a, &mut stdout),
+        Command::Basin(a) => analysis::basin(&a, &mut stdout),
+        Command::Mfpt(a) => analysis::mfpt(&a, &mut stdout),
+        Command::DesignMap(a) => analysis::design_map(&a, &mut stdout),
         Command::List => list(&mut stdout),
     };
     match result {

@@ -3,42 +3,24 @@
 //! file) goes through the same code, options and report as the compass scenarios.
 
 use super::run::controller_text;
-use ecc_core::kneed::KneedEcc;
-use ecc_core::model::kneed::KneedModel;
 use ecc_core::state::CompassState;
+pub(super) use ecc_sim::analysis::Study;
 use ecc_sim::kneed::KneedScenario;
-use ecc_sim::scenario::{Scenario, ScenarioError};
-use ecc_sim::walker::{Walker, WalkerModel};
-use ecc_sim::SimConfig;
+use ecc_sim::scenario::Scenario;
+use ecc_sim::walker::WalkerModel;
 
 /// State of a scenario's walker.
-pub(super) type StateOf<S> = <<S as CliScenario>::Model as WalkerModel>::State;
+pub(super) type StateOf<S> = <<S as Study>::Model as WalkerModel>::State;
 
-/// A scenario of one walker, for the Poincaré commands.
-pub(super) trait CliScenario: Sized {
-    /// The controller.
-    type Ctrl: Clone;
-    /// The walker.
-    type Model: Walker<Self::Ctrl>;
+/// A scenario of one walker, for the Poincaré and analysis commands: the analyses' [`Study`]
+/// and what the reports say of it.
+pub(super) trait CliScenario: Study {
     /// Name.
     fn name(&self) -> &str;
     /// One line on what it shows (may be empty).
     fn description(&self) -> &str;
-    /// The walker.
-    fn model(&self) -> &Self::Model;
-    /// The controller.
-    fn controller(&self) -> &Self::Ctrl;
-    /// The initial state.
-    fn x0(&self) -> &StateOf<Self>;
-    /// Integrator settings.
-    fn sim(&self) -> &SimConfig;
     /// The controller and its gains in words.
     fn controller_line(&self) -> String;
-    /// A copy with one model parameter or gain changed (the sweep's `--param`).
-    ///
-    /// # Errors
-    /// [`ScenarioError`] for an unknown name or an invalid value.
-    fn with_param(&self, name: &str, value: f64) -> Result<Self, ScenarioError>;
     /// Total mechanical energy of a state, J.
     fn energy(&self, x: &StateOf<Self>) -> f64;
     /// A post-impact state in words (the fixed-point report's `theta+` line), with `alpha`, the
@@ -50,31 +32,14 @@ pub(super) trait CliScenario: Sized {
 }
 
 impl CliScenario for Scenario {
-    type Ctrl = ecc_core::control::AnyController;
-    type Model = ecc_core::model::compass::CompassModel;
     fn name(&self) -> &str {
         &self.name
     }
     fn description(&self) -> &str {
         &self.description
     }
-    fn model(&self) -> &Self::Model {
-        &self.model
-    }
-    fn controller(&self) -> &Self::Ctrl {
-        &self.controller
-    }
-    fn x0(&self) -> &CompassState {
-        &self.x0
-    }
-    fn sim(&self) -> &SimConfig {
-        &self.sim
-    }
     fn controller_line(&self) -> String {
         controller_text(&self.controller)
-    }
-    fn with_param(&self, name: &str, value: f64) -> Result<Self, ScenarioError> {
-        Scenario::with_param(self, name, value)
     }
     fn energy(&self, x: &CompassState) -> f64 {
         self.model.energy(x)
@@ -91,31 +56,14 @@ impl CliScenario for Scenario {
 }
 
 impl CliScenario for KneedScenario {
-    type Ctrl = KneedEcc;
-    type Model = KneedModel;
     fn name(&self) -> &str {
         &self.name
     }
     fn description(&self) -> &str {
         &self.description
     }
-    fn model(&self) -> &KneedModel {
-        &self.model
-    }
-    fn controller(&self) -> &KneedEcc {
-        &self.controller
-    }
-    fn x0(&self) -> &ecc_core::model::kneed::KneedState {
-        &self.x0
-    }
-    fn sim(&self) -> &SimConfig {
-        &self.sim
-    }
     fn controller_line(&self) -> String {
         ecc_sim::kneed::controller_text(&self.controller)
-    }
-    fn with_param(&self, name: &str, value: f64) -> Result<Self, ScenarioError> {
-        KneedScenario::with_param(self, name, value)
     }
     fn energy(&self, x: &ecc_core::model::kneed::KneedState) -> f64 {
         self.model.energy(x)

@@ -1,0 +1,242 @@
+"""The analyses at scale on a Dask cluster (``dask.distributed``).
+
+The grid of a basin or a design map, or the rollouts of a rough-terrain estimate, are cut into
+chunks; each chunk is one task that calls the Rust core on a worker (``ecc.basin(...,
+cells=...)``, ``ecc.mfpt(..., rollouts_range=...)``, ``ecc.design_map(..., rows=...)``, the GIL
+released, every core of the worker used), and the results stream back into one table as they
+finish. Every item's result depends on its index only (a rollout draws from its own random
+stream), so the table is the same, bit for bit, as the single-process call, however the work
+is cut and wherever it runs; a task lost with a worker that died is run again by the scheduler
+and its chunk is written once, into its own place.
+
+>>> from distributed import Client, LocalCluster            # doctest: +SKIP
+>>> client = Client(LocalCluster(n_workers=4))              # or Client("tcp://scheduler:8786")
+>>> import numpy as np, ecc.dask
+>>> b = ecc.dask.basin(client, "scenarios/goswami.toml",
+...                    np.linspace(0.3, 0.8, 1000), np.linspace(0.6, 1.6, 1000))
+
+Scenarios travel to the workers by name or path (a built-in name such as ``"fig7"``, or a TOML
+file that every worker can read at that path), not as objects. ``frame(table)`` turns a table
+into a pandas DataFrame when pandas is installed.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import TYPE_CHECKING, Any, Optional, Sequence, Union
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+import ecc
+
+if TYPE_CHECKING:  # pragma: no cover
+    from distributed import Client
+
+__all__ = ["basin", "mfpt", "design_map", "frame"]
+
+_Scenario = Union[str, "os.PathLike[str]"]
+
+
+def _name(scenario: _Scenario) -> str:
+    if isinstance(scenario, (str, os.PathLike)):
+        return os.fspath(scenario)
+    raise TypeError(
+        "ecc.dask takes a scenario by name or path (a built-in name or a TOML file every worker "
+        f"can read), not {type(scenario).__name__}"
+    )
+
+
+def _ranges(n: int, chunk: int) -> list[tuple[int, int]]:
+    if chunk < 1:
+        raise ValueError("`chunk` must be at least 1")
+    return [(a, min(a + chunk, n)) for a in range(0, n, chunk)]
+
+
+def _gather(client: "Client", futures: list[Any]) -> list[Any]:
+    """The futures' results in submission order, taken as they complete (a lost task is
+    recomputed by the scheduler; each result lands in its own slot once)."""
+    from distributed import as_completed
+
+    index = {f.key: i for i, f in enumerate(futures)}
+    out: list[Any] = [None] * len(futures)
+    for fut in as_completed(futures):
+        out[index[fut.key]] = fut.result()
+    return out
+
+
+def _basin_part(scenario: str, xs: np.ndarray, ys: np.ndarray, cells: tuple[int, int], kw: dict[str, Any]) -> dict[str, Any]:
+    return dict(ecc.basin(scenario, xs, ys, cells=cells, **kw))
+
+
+def basin(
+    client: "Client",
+    scenario: _Scenario,
+    xs: ArrayLike,
+    ys: ArrayLike,
+    *,
+    chunk: int = 4096,
+    axes: tuple[int, int] = (0, 1),
+    fixed: Optional[float] = None,
+    max_steps: int = 30,
+    conv_tol: float = 1e-3,
+    threads: Optional[int] = None,
+) -> dict[str, Any]:
+    """``ecc.basin`` on the cluster: the cycle found once here, the cells in chunks of
+    ``chunk`` on the workers. The same table as ``ecc.basin(scenario, xs, ys, ...)``."""
+    name = _name(scenario)
+    xs = np.asarray(xs, dtype=np.float64)
+    ys = np.asarray(ys, dtype=np.float64)
+    cycle = ecc.cycle(name)["points"]
+    kw: dict[str, Any] = dict(axes=axes, fixed=fixed, max_steps=max_steps, conv_tol=conv_tol, cycle=cycle, threads=threads)
+    n = len(xs) * len(ys)
+    # One copy of the grid on the cluster, not one per task.
+    xs_f, ys_f = client.scatter([xs, ys], broadcast=True)
+    futures = [client.submit(_basin_part, name, xs_f, ys_f, r, kw, pure=False) for r in _ranges(n, chunk)]
+    fate = np.empty(n, dtype=np.int8)
+    steps = np.empty(n, dtype=np.uint32)
+    why: list[Optional[str]] = [None] * n
+    complete = True
+    for part in _gather(client, futures):
+        a, b = part["cells"]
+        fate[a:b] = part["fate"]
+        steps[a:b] = part["steps"]
+        why[a:b] = part["why"]
+        complete &= bool(part["complete"])
+    return {
+        "fate": fate.reshape(len(ys), len(xs)),
+        "steps": steps.reshape(len(ys), len(xs)),
+        "why": tuple(why),
+        "cycle": cycle,
+        "fixed": part["fixed"] if futures else (3 - axes[0] - axes[1], float("nan")),
+        "cells": (0, n),
+        "complete": complete,
+    }
+
+
+def _mfpt_part(scenario: str, sigmas: np.ndarray, rng: tuple[int, int], kw: dict[str, Any]) -> dict[str, Any]:
+    return dict(ecc.mfpt(scenario, sigmas, rollouts_range=rng, **kw))
+
+
+def mfpt(
+    client: "Client",
+    scenario: _Scenario,
+    sigmas: ArrayLike,
+    *,
+    rollouts: int = 200,
+    cap: int = 1000,
+    seed: int = 1,
+    level: float = 0.95,
+    chunk: int = 256,
+    threads: Optional[int] = None,
+) -> dict[str, Any]:
+    """``ecc.mfpt`` on the cluster: the rollouts of every sigma in chunks of ``chunk``. The
+    same table as ``ecc.mfpt(scenario, sigmas, ...)`` (each rollout has its own random stream)."""
+    name = _name(scenario)
+    sigmas = np.asarray(sigmas, dtype=np.float64)
+    start = ecc.cycle(name)["points"][0]
+    kw: dict[str, Any] = dict(rollouts=rollouts, cap=cap, seed=seed, start=start, level=level, threads=threads)
+    futures = [client.submit(_mfpt_part, name, sigmas, r, kw, pure=False) for r in _ranges(rollouts, chunk)]
+    steps = np.full((len(sigmas), rollouts), -1, dtype=np.int64)
+    fell = np.zeros((len(sigmas), rollouts), dtype=bool)
+    for part in _gather(client, futures):
+        a, b = part["rollouts_range"]
+        steps[:, a:b] = part["rollout_steps"]
+        fell[:, a:b] = part["rollout_fell"]
+    done = steps >= 0
+    tried = np.where(done, steps + fell, 0).sum(axis=1)
+    falls = (fell & done).sum(axis=1)
+    est = [ecc.mfpt_estimate(int(k), int(t), level) for k, t in zip(falls, tried)]
+    return {
+        "sigma": sigmas,
+        "rollouts": done.sum(axis=1).astype(np.int64),
+        "falls": falls.astype(np.int64),
+        "steps": tried.astype(np.int64),
+        "mfpt": np.array([e[0] for e in est]),
+        "mfpt_lo": np.array([e[1] for e in est]),
+        "mfpt_hi": np.array([e[2] for e in est]),
+        "rollout_steps": steps,
+        "rollout_fell": fell,
+        "rollouts_range": (0, rollouts),
+        "complete": bool(done.all()),
+    }
+
+
+def _design_part(scenario: str, x_param: str, xs: np.ndarray, y_param: str, ys: np.ndarray, rows: tuple[int, int], kw: dict[str, Any]) -> dict[str, Any]:
+    return dict(ecc.design_map(scenario, x_param, xs, y_param, ys, rows=rows, **kw))
+
+
+_DESIGN_COLUMNS = (
+    "x",
+    "y",
+    "speed",
+    "period",
+    "length",
+    "spectral_radius",
+    "max_abs_u1",
+    "max_abs_u2",
+    "zmp_min",
+    "zmp_max",
+    "cost_of_transport",
+    "mfpt",
+)
+
+
+def design_map(
+    client: "Client",
+    scenario: _Scenario,
+    x_param: str,
+    xs: ArrayLike,
+    y_param: str,
+    ys: ArrayLike,
+    *,
+    chunk_rows: int = 1,
+    warmup: int = 20,
+    mfpt_sigma: Optional[float] = None,
+    rollouts: int = 50,
+    cap: int = 500,
+    seed: int = 1,
+    threads: Optional[int] = None,
+) -> dict[str, Any]:
+    """``ecc.design_map`` on the cluster, ``chunk_rows`` rows of the grid per task (each row
+    is one continuation). The same table as the single-process call."""
+    name = _name(scenario)
+    xs = np.asarray(xs, dtype=np.float64)
+    ys = np.asarray(ys, dtype=np.float64)
+    kw: dict[str, Any] = dict(warmup=warmup, mfpt_sigma=mfpt_sigma, rollouts=rollouts, cap=cap, seed=seed, threads=threads)
+    futures = [
+        client.submit(_design_part, name, x_param, xs, y_param, ys, r, kw, pure=False)
+        for r in _ranges(len(ys), chunk_rows)
+    ]
+    parts = _gather(client, futures)
+    out: dict[str, Any] = {c: np.concatenate([p[c] for p in parts]) for c in _DESIGN_COLUMNS}
+    out["status"] = tuple(s for p in parts for s in p["status"])
+    out["why"] = tuple(w for p in parts for w in p["why"])
+    out["rows"] = (0, len(ys))
+    out["complete"] = all(bool(p["complete"]) for p in parts)
+    return out
+
+
+def frame(table: dict[str, Any], columns: Optional[Sequence[str]] = None) -> Any:
+    """A table's per-item columns (those with one entry per cell, row or rollout) as a pandas
+    DataFrame. ``ImportError`` when pandas is not installed."""
+    try:
+        import pandas as pd  # type: ignore[import-untyped]
+    except ImportError as e:  # pragma: no cover - depends on the environment
+        raise ImportError("ecc.dask.frame needs pandas (pip install pandas)") from e
+    cols: dict[str, Any] = {}
+    n: Optional[int] = None
+    for k, v in table.items():
+        if columns is not None and k not in columns:
+            continue
+        a = np.asarray(v) if isinstance(v, (np.ndarray, tuple)) else None
+        if a is None or a.ndim == 0:
+            continue
+        a = a.reshape(-1) if a.ndim == 2 and k in ("fate", "steps") else a
+        if a.ndim != 1:
+            continue
+        if n is None:
+            n = len(a)
+        if len(a) == n:
+            cols[k] = a
+    return pd.DataFrame(cols)

@@ -1,0 +1,239 @@
+//! Walking on rough ground: the mean first-passage time (MFPT, in steps) until a fall, by Monte
+//! Carlo over seeded rollouts (Byl & Tedrake's metastable walking).
+//!
+//! **The ground.** Every step is walked on ground of its own slope `phi_n = phi_0 + sigma z_n`
+//! (`phi_0` the scenario's slope, `z_n` standard normal, drawn anew each step): the swing foot
+//! strikes the line of slope `phi_n` through the stance foot. The angles are measured from the
+//! vertical, so the post-impact state carries over unchanged from one step's ground to the next
+//! (only the next heel-strike surface `theta1 + theta2 = 2 phi_n` moves); the state is therefore
+//! stepped as a full state ([`poincare::step_from_state`]), not as a section point of one slope.
+//!
+//! **The rollouts.** Each starts on the gait's cycle (its post-impact state on the nominal
+//! slope) and walks until it falls or reaches `cap` steps. Rollout `i` at the `j`-th `sigma`
+//! draws its slopes from its own ChaCha8 stream (`seed`, stream `j << 32 | i`), so a rollout is
+//! the same whatever thread runs it and however many rollouts run.
+//!
+//! **The estimate** ([`super::stats::mfpt`]): `T / k`, `T` the steps tried over all rollouts
+//! (a fall counts its step; a capped rollout counts `cap`), `k` the falls, with its exact interval
+//! for a geometric (nearly exponential) first-passage time; `+inf` when none fell.
+
+use super::stats::{self, Mfpt};
+use super::{invalid, step_config, AnalysisError, Control, Study};
+use crate::poincare::{self, MapError};
+use crate::walker::WalkerModel;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
+
+/// Settings of the rough-terrain Monte Carlo.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TerrainConfig {
+    /// Standard deviations of the per-step slope, rad.
+    pub sigmas: Vec<f64>,
+    /// Rollouts per sigma.
+    pub rollouts: u32,
+    /// Steps per rollout at most.
+    pub cap: u32,
+    /// Seed of the random slopes.
+    pub seed: u64,
+    /// Confidence level of the interval (e.g. 0.95).
+    pub level: f64,
+}
+
+/// One rollout: the steps it walked and whether it fell (in the next step).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rollout {
+    /// Steps completed.
+    pub steps: u32,
+    /// Whether it fell (in step `steps + 1`) rather than reach the cap.
+    pub fell: bool,
+}
+
+impl Rollout {
+    /// Steps tried: the completed ones, and the one it fell in.
+    pub fn tried(&self) -> u64 {
+        u64::from(self.steps) + u64::from(self.fell)
+    }
+}
+
+/// The MFPT at one roughness.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MfptRow {
+    /// Slope standard deviation, rad.
+    pub sigma: f64,
+    /// Rollouts finished (all of them unless stopped).
+    pub rollouts: u32,
+    /// Rollouts that fell.
+    pub falls: u32,
+    /// Steps tried over all rollouts.
+    pub steps: u64,
+    /// The estimate and its interval.
+    pub mfpt: Mfpt,
+    /// The longest rollout before its fall (0 when none fell).
+    pub max_fall_steps: u32,
+}
+
+/// The rough-terrain table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Terrain {
+    /// The nominal slope `phi_0`, rad.
+    pub phi0: f64,
+    /// One row per sigma.
+    pub rows: Vec<MfptRow>,
+    /// Whether every rollout finished.
+    pub complete: bool,
+}
+
+/// One rollout from `start`: `None` when stopped.
+pub fn rollout<S: Study>(
+    s: &S,
+    start: &<S::Model as WalkerModel>::State,
+    phi0: f64,
+    sigma: f64,
+    cap: u32,
+    rng: &mut ChaCha8Rng,
+    stop: &mut dyn FnMut() -> bool,
+) -> Option<Rollout> {
+    let cfg = step_config(s.sim());
+    let mut x = *start;
+    for n in 0..cap {
+        let z: f64 = StandardNormal.sample(rng);
+        // A slope the model refuses (beyond its range) is ground the walker cannot stand on:
+        // a fall, not an error of the analysis.
+        let Ok(model) = s.model_on_slope(phi0 + sigma * z) else {
+            return Some(Rollout { steps: n, fell: true });
+        };
+        match poincare::step_from_state(&model, s.controller(), &cfg, &x, stop) {
+            Ok(r) => x = r.post,
+            Err(MapError::Interrupted) => return None,
+            Err(_) => return Some(Rollout { steps: n, fell: true }),
+        }
+    }
+    Some(Rollout {
+        steps: cap,
+        fell: false,
+    })
+}
+
+/// The generator of rollout `i` at sigma index `j`.
+pub fn rollout_rng(seed: u64, j: usize, i: u32) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(((j as u64) << 32) | u64::from(i));
+    rng
+}
+
+/// Checks the settings.
+pub(crate) fn check(cfg: &TerrainConfig) -> Result<(), AnalysisError> {
+    if cfg.sigmas.is_empty() || cfg.sigmas.iter().any(|s| !(s.is_finite() && *s >= 0.0)) {
+        return Err(invalid("sigma", "at least one value, all finite and >= 0"));
+    }
+    if cfg.rollouts == 0 {
+        return Err(invalid("rollouts", "at least 1"));
+    }
+    if cfg.cap == 0 {
+        return Err(invalid("cap", "at least 1 step"));
+    }
+    if !(cfg.level > 0.0 && cfg.level < 1.0) {
+        return Err(invalid("level", "a confidence level in (0, 1)"));
+    }
+    Ok(())
+}
+
+/// The table of one sigma from its rollouts.
+pub fn row(sigma: f64, rollouts: &[Rollout], level: f64) -> MfptRow {
+    let falls = rollouts.iter().filter(|r| r.fell).count() as u64;
+    let steps: u64 = rollouts.iter().map(Rollout::tried).sum();
+    MfptRow {
+        sigma,
+        rollouts: rollouts.len() as u32,
+        falls: falls as u32,
+        steps,
+        mfpt: stats::mfpt(falls, steps, level),
+        max_fall_steps: rollouts
+            .iter()
+            .filter(|r| r.fell)
+            .map(|r| r.steps)
+            .max()
+            .unwrap_or(0),
+    }
+}
+
+/// The rollouts `range` (indices) of every sigma of `cfg`, in parallel: a part of [`mfpt`]'s
+/// rollouts, the same rollout for rollout (for a cluster that runs them in chunks). Outer index:
+/// the sigma; `None`: not run (stopped first).
+///
+/// # Errors
+/// As [`mfpt`].
+pub fn rollouts<S: Study>(
+    s: &S,
+    start: &<S::Model as WalkerModel>::State,
+    cfg: &TerrainConfig,
+    range: core::ops::Range<u32>,
+    ctl: &Control,
+) -> Result<Vec<Vec<Option<Rollout>>>, AnalysisError> {
+    check(cfg)?;
+    let phi0 = s
+        .param("phi")
+        .ok_or_else(|| invalid("scenario", "the walker has no slope `phi`"))?;
+    step_config(s.sim()).validate()?;
+    if range.start > range.end || range.end > cfg.rollouts {
+        return Err(invalid(
+            "rollouts",
+            format!("{range:?} is not within the {} rollouts", cfg.rollouts),
+        ));
+    }
+    let n = (range.end - range.start) as usize;
+    let flat: Vec<Option<Rollout>> = (0..cfg.sigmas.len() * n)
+        .into_par_iter()
+        .map(|c| {
+            let (j, i) = (c / n, range.start + (c % n) as u32);
+            if (ctl.stop)() {
+                return None;
+            }
+            let mut rng = rollout_rng(cfg.seed, j, i);
+            let r = rollout(
+                s,
+                start,
+                phi0,
+                cfg.sigmas[j],
+                cfg.cap,
+                &mut rng,
+                &mut ctl.stopper(),
+            );
+            (ctl.progress)(1);
+            r
+        })
+        .collect();
+    Ok(if n == 0 {
+        vec![Vec::new(); cfg.sigmas.len()]
+    } else {
+        flat.chunks(n).map(<[_]>::to_vec).collect()
+    })
+}
+
+/// The MFPT over `cfg.sigmas` of the scenario `s` from the post-impact state `start` (the
+/// gait's cycle), in parallel over all rollouts of all sigmas.
+///
+/// # Errors
+/// [`AnalysisError`] for invalid settings or a scenario without a slope.
+pub fn mfpt<S: Study>(
+    s: &S,
+    start: &<S::Model as WalkerModel>::State,
+    cfg: &TerrainConfig,
+    ctl: &Control,
+) -> Result<Terrain, AnalysisError> {
+    let all = rollouts(s, start, cfg, 0..cfg.rollouts, ctl)?;
+    let phi0 = s.param("phi").unwrap_or(f64::NAN);
+    let complete = all.iter().flatten().all(Option::is_some);
+    let rows = cfg
+        .sigmas
+        .iter()
+        .zip(&all)
+        .map(|(&sigma, rs)| {
+            let done: Vec<Rollout> = rs.iter().flatten().copied().collect();
+            row(sigma, &done, cfg.level)
+        })
+        .collect();
+    Ok(Terrain { phi0, rows, complete })
+}

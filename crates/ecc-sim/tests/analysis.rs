@@ -1,0 +1,218 @@
+//! The analyses at scale on the walkers: the compass gait's period doubling confirmed by the
+//! twice-iterated map, basins, rough-terrain first-passage times, design maps; each the same
+//! whatever the number of threads.
+
+use ecc_sim::analysis::basin::{self, BasinConfig, Fate};
+use ecc_sim::analysis::bifurcation::{
+    self, BifurcationConfig, OrbitConfig, RowStatus, StepMap, WalkerFamily, WalkerMap,
+};
+use ecc_sim::analysis::design::{self, CellStatus, DesignConfig};
+use ecc_sim::analysis::period::Regime;
+use ecc_sim::analysis::terrain::{self, TerrainConfig};
+use ecc_sim::analysis::{linspace, Control, Study};
+use ecc_sim::poincare::{self, GaitCriteria, PoincareConfig};
+use ecc_sim::scenario::Scenario;
+use ecc_sim::walker::WalkerModel;
+
+fn goswami() -> Scenario {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/goswami.toml");
+    Scenario::load(path).expect("scenarios/goswami.toml")
+}
+
+fn on(n: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap()
+}
+
+#[test]
+fn the_goswami_gait_period_doubles_and_its_period2_orbit_is_a_fixed_point_of_the_twice_iterated_map() {
+    let family = WalkerFamily::new(goswami(), "phi").unwrap();
+    let values = linspace("phi", 0.07, 0.085, 16).unwrap();
+    let cfg = BifurcationConfig {
+        transient: 120,
+        window: 32,
+        ..Default::default()
+    };
+    let d = bifurcation::diagram(&family, &values, &cfg, &Control::none()).unwrap();
+    assert!(d.complete);
+    let periods: Vec<Option<u32>> = d.rows.iter().map(|r| r.status.period()).collect();
+    assert_eq!(
+        periods[0],
+        Some(1),
+        "{:?}",
+        d.rows.iter().map(|r| &r.status).collect::<Vec<_>>()
+    );
+    assert!(periods.contains(&Some(2)), "{periods:?}");
+    let db = d.doublings.iter().find(|x| x.k == 1).expect("a 1 -> 2 doubling");
+    let v = db.value.expect("confirmed by the multiplier");
+    assert!(
+        db.multipliers.0 > -1.0 && db.multipliers.1 < -1.0 && (db.bracket.1 - db.bracket.0).abs() <= 1e-7
+    );
+    // Past it: the walk's period-2 points are a fixed point of F∘F (and not of F).
+    let past = d
+        .rows
+        .iter()
+        .find(|r| r.value > v && r.status.period() == Some(2))
+        .unwrap();
+    let m = WalkerMap::new(goswami().with_param("phi", past.value).unwrap()).unwrap();
+    let x = past.points.last().unwrap().x_next;
+    let o = bifurcation::periodic_orbit(&m, &x, 2, &OrbitConfig::default(), &mut || false).unwrap();
+    let f1 = m.step(&o.points[0], &mut || false).unwrap().x_next;
+    let f2 = m.step(&f1, &mut || false).unwrap().x_next;
+    assert!(
+        (f2 - o.points[0]).norm() < 1e-9,
+        "F(F(x)) - x = {:e}",
+        (f2 - o.points[0]).norm()
+    );
+    assert!((f1 - o.points[0]).norm() > 1e-3, "a true period 2: F(x) != x");
+    assert!((f1 - o.points[1]).norm() < 1e-9);
+    assert!(
+        o.spectral_radius() < 1.0,
+        "the period-2 orbit born there is stable"
+    );
+    // And the period-1 fixed point there (Newton from the orbit's midpoint) is unstable with a
+    // multiplier below -1.
+    let mid = 0.5 * (o.points[0] + o.points[1]);
+    let p1 = bifurcation::periodic_orbit(&m, &mid, 1, &OrbitConfig::default(), &mut || false).unwrap();
+    assert!(p1.most_negative_real().unwrap() < -1.0);
+    // The same diagram on one thread and on three.
+    assert_eq!(
+        on(1).install(|| bifurcation::diagram(&family, &values[..6], &cfg, &Control::none())),
+        on(3).install(|| bifurcation::diagram(&family, &values[..6], &cfg, &Control::none()))
+    );
+}
+
+fn cycle_of(s: &Scenario) -> (WalkerMap<Scenario>, bifurcation::Orbit) {
+    let m = WalkerMap::new(s.clone()).unwrap();
+    let o = bifurcation::attractor(&m, &BifurcationConfig::default(), &mut || false).unwrap();
+    (m, o)
+}
+
+#[test]
+fn a_basin_cell_at_the_fixed_point_converges_and_one_far_away_falls() {
+    let s = goswami();
+    let (m, cycle) = cycle_of(&s);
+    assert_eq!(cycle.k, 1);
+    let c = cycle.points[0];
+    let cfg = BasinConfig {
+        axes: [0, 1],
+        xs: vec![c[0], c[0] + 0.02, c[0] + 0.6],
+        ys: vec![c[1], c[1] - 0.9],
+        fixed: None,
+        max_steps: 30,
+        conv_tol: 1e-3,
+    };
+    let b = on(2)
+        .install(|| basin::basin(&m, &cycle.points, &cfg, &Control::none()))
+        .unwrap();
+    assert!(b.complete);
+    assert_eq!(b.cells[0], Fate::Converged { steps: 0 });
+    assert!(
+        matches!(b.cells[1], Fate::Converged { steps } if steps > 0),
+        "{:?}",
+        b.cells[1]
+    );
+    assert!(matches!(&b.cells[5], Fate::Fell { .. }), "{:?}", b.cells[5]);
+    // Threads change nothing.
+    let one = on(1)
+        .install(|| basin::basin(&m, &cycle.points, &cfg, &Control::none()))
+        .unwrap();
+    assert_eq!(one, b);
+}
+
+#[test]
+fn mfpt_is_unbounded_on_smooth_ground_and_falls_with_roughness() {
+    let s = goswami();
+    let (_, cycle) = cycle_of(&s);
+    let start = s.model().state_from_section(&cycle.points[0]);
+    let cfg = TerrainConfig {
+        sigmas: vec![0.0, 0.01, 0.03],
+        rollouts: 24,
+        cap: 200,
+        seed: 7,
+        level: 0.95,
+    };
+    let t = on(2)
+        .install(|| terrain::mfpt(&s, &start, &cfg, &Control::none()))
+        .unwrap();
+    assert!(t.complete);
+    assert_eq!(t.rows[0].falls, 0, "never falls on smooth ground within the cap");
+    assert!(t.rows[0].mfpt.mean.is_infinite());
+    assert!(t.rows[2].falls > 0);
+    let m: Vec<f64> = t.rows.iter().map(|r| r.mfpt.mean).collect();
+    assert!(m[0] > m[1] && m[1] > m[2], "{m:?}");
+    assert_eq!(
+        t,
+        on(1)
+            .install(|| terrain::mfpt(&s, &start, &cfg, &Control::none()))
+            .unwrap()
+    );
+}
+
+#[test]
+fn a_design_map_of_ecc_finds_the_fig7_gait_and_marks_what_is_not_a_gait() {
+    let s = Scenario::named("fig7").unwrap();
+    let cfg = DesignConfig {
+        px: "lambda".into(),
+        xs: vec![0.2, 0.34],
+        py: "mu".into(),
+        ys: vec![10.0],
+        warmup: 20,
+        poincare: PoincareConfig::default(),
+        gait: GaitCriteria::default(),
+        mfpt: None,
+    };
+    let d = design::design_map(&s, &cfg, &Control::none()).unwrap();
+    assert!(d.complete);
+    let c = &d.cells[1];
+    assert_eq!(c.status, CellStatus::Gait, "{c:?}");
+    // The fig7 fixed point, as `fixed-point fig7` finds it.
+    let fp = poincare::continued_fixed_point(
+        s.model(),
+        s.controller(),
+        &PoincareConfig::default(),
+        s.x0(),
+        None,
+        20,
+    )
+    .unwrap()
+    .unwrap();
+    assert!(
+        (c.metrics.speed - fp.speed).abs() < 1e-9
+            && (c.metrics.spectral_radius - fp.spectral_radius()).abs() < 1e-6
+    );
+    assert!(c.metrics.max_abs_u1 > 0.0 && c.metrics.cost_of_transport > 0.0);
+    // Not a parameter: refused by name.
+    let bad = DesignConfig {
+        px: "nope".into(),
+        ..cfg
+    };
+    assert!(design::design_map(&s, &bad, &Control::none())
+        .unwrap_err()
+        .to_string()
+        .contains("nope"));
+}
+
+#[test]
+fn the_regimes_of_the_passive_walker_on_gentle_slopes_are_period_1() {
+    let family = WalkerFamily::new(goswami(), "phi").unwrap();
+    let d = bifurcation::diagram(
+        &family,
+        &[0.04, 0.05, 0.06],
+        &BifurcationConfig {
+            transient: 100,
+            window: 16,
+            ..Default::default()
+        },
+        &Control::none(),
+    )
+    .unwrap();
+    for r in &d.rows {
+        assert_eq!(
+            r.status,
+            RowStatus::Walking(Regime::Periodic(1)),
+            "phi = {}",
+            r.value
+        );
+    }
+    assert!(d.doublings.is_empty());
+}

@@ -266,7 +266,11 @@ fn cycle_points(s: &AnyStudy, given: Option<Vec<SectionPoint>>, ctl: &Control) -
 /// on the parameter and confirmed by a multiplier of the period-k orbit crossing −1 (unless
 /// `locate` is false). Each value continues from the one before it (the branch is kept); the
 /// values are cut into chunks of 16 whose heads continue one another in sequence and whose
-/// rest runs in parallel.
+/// rest runs in parallel (`walk="chunked"`). The parts a cluster cuts this into (`ecc.dask`):
+/// `walk="heads"` walks every value as a chunk head (in sequence, each from the last head that
+/// walked, retried from the initial state after a fall); `walk="chain"` walks the values as the
+/// rest of one chunk, from `start` (a (3,) section point: the head's last state; default the
+/// initial state).
 ///
 /// Returns a dict: `param`, `value` (n,), `status` (n-tuple of `periodic`, `unsettled`,
 /// `aperiodic`, `fell`, `invalid`, `not_computed`), `period` (n,) int (0 unless periodic),
@@ -275,9 +279,9 @@ fn cycle_points(s: &AnyStudy, given: Option<Vec<SectionPoint>>, ctl: &Control) -
 /// `doublings` (a list of dicts: `k`, `value` (None when not confirmed), `bracket`,
 /// `multipliers`, `bisections`, `note`); `complete`.
 #[pyfunction(name = "bifurcation")]
-#[pyo3(signature = (scenario, param, values, /, *, transient = IntArg::of(200), window = IntArg::of(64), tol = 1e-6, locate = true, threads = None))]
+#[pyo3(signature = (scenario, param, values, /, *, transient = IntArg::of(200), window = IntArg::of(64), tol = 1e-6, locate = true, walk = "chunked", start = None, threads = None))]
 #[pyo3(
-    text_signature = "(scenario, param, values, /, *, transient=200, window=64, tol=1e-6, locate=True, threads=None)"
+    text_signature = "(scenario, param, values, /, *, transient=200, window=64, tol=1e-6, locate=True, walk='chunked', start=None, threads=None)"
 )]
 #[allow(clippy::too_many_arguments)]
 pub fn py_bifurcation<'py>(
@@ -289,10 +293,35 @@ pub fn py_bifurcation<'py>(
     window: IntArg,
     tol: f64,
     locate: bool,
+    walk: &str,
+    start: Option<ArrayIn<'py>>,
     threads: Option<IntArg>,
 ) -> Result<Bound<'py, PyDict>> {
     let s = study_arg(scenario, "bifurcation")?;
     let vals = f64s("values", &values)?;
+    let walk = match walk {
+        "chunked" => Walk::Chunked,
+        "heads" => Walk::Heads,
+        "chain" => Walk::Chain,
+        other => {
+            return Err(Error::Value(format!(
+                "`walk` must be \"chunked\", \"heads\" or \"chain\", not {other:?}"
+            )))
+        }
+    };
+    let start = match start {
+        Some(a) => {
+            let v = f64s("start", &a)?;
+            if v.len() != 3 {
+                return Err(Error::Value("`start` must be a (3,) section point".into()));
+            }
+            if walk != Walk::Chain {
+                return Err(Error::Value("`start` is for walk=\"chain\" only".into()));
+            }
+            Some(SectionPoint::new(v[0], v[1], v[2]))
+        }
+        None => None,
+    };
     let window = window.to_u32("window")?;
     let cfg = BifurcationConfig {
         transient: transient.to_u32("transient")?,
@@ -303,7 +332,7 @@ pub fn py_bifurcation<'py>(
         ..BifurcationConfig::default()
     };
     let (res, err) = parallel(py, threads, |ctl| {
-        on_study!(&s, |x| diagram_of(x, param, &vals, &cfg, ctl))
+        on_study!(&s, |x| diagram_of(x, param, &vals, &cfg, walk, start, ctl))
     })?;
     let (rows, doublings) = match res {
         Ok(v) => v,
@@ -331,15 +360,40 @@ fn doublings_list<'py>(py: Python<'py>, doublings: &[bifurcation::Doubling]) -> 
 
 type Diagram = (Vec<Row>, Vec<bifurcation::Doubling>);
 
+/// How `bifurcation` walks its values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Walk {
+    /// `bifurcation::rows`: chunk heads in sequence, the rest in parallel.
+    Chunked,
+    /// `bifurcation::skeleton`: every value a chunk head.
+    Heads,
+    /// `bifurcation::fill` of one chunk.
+    Chain,
+}
+
 fn diagram_of<S: Study>(
     s: &S,
     param: &str,
     vals: &[f64],
     cfg: &BifurcationConfig,
+    walk: Walk,
+    start: Option<SectionPoint>,
     ctl: &Control,
 ) -> Result<Diagram> {
     let f = WalkerFamily::new(s.clone(), param).map_err(analysis_err)?;
-    let rows = bifurcation::rows(&f, vals, cfg, ctl).map_err(analysis_err)?;
+    let rows = match walk {
+        Walk::Chunked => bifurcation::rows(&f, vals, cfg, ctl).map_err(analysis_err)?,
+        Walk::Heads => {
+            bifurcation::check(cfg, vals).map_err(analysis_err)?;
+            bifurcation::skeleton(&f, vals, cfg, ctl)
+        }
+        Walk::Chain => {
+            bifurcation::check(cfg, vals).map_err(analysis_err)?;
+            bifurcation::fill(&f, &[(start, vals)], cfg, ctl)
+                .pop()
+                .unwrap_or_default()
+        }
+    };
     let d = bifurcation::doublings(&f, &rows, cfg, ctl);
     Ok((rows, d))
 }

@@ -141,6 +141,13 @@ def test_dask_tables_equal_the_single_process_ones(client: Any) -> None:
     t = ecc.design_map("fig7", "lambda", [0.25, 0.34], "mu", [8.0, 10.0])
     dt = ecc.dask.design_map(client, "fig7", "lambda", [0.25, 0.34], "mu", [8.0, 10.0], threads=1)
     assert dt["status"] == t["status"] and np.array_equal(dt["speed"], t["speed"], equal_nan=True)
+    values = np.linspace(0.066, 0.0785, 40)
+    b: dict[str, Any] = dict(ecc.bifurcation(GOSWAMI, "phi", values, transient=60, window=16))
+    db = ecc.dask.bifurcation(client, GOSWAMI, "phi", values, transient=60, window=16, threads=1)
+    for k in ("value", "period", "fell_after", "point_row", "step_period", "length", "x"):
+        assert np.array_equal(db[k], b[k]), k
+    assert db["status"] == b["status"] and db["why"] == b["why"] and db["doublings"] == b["doublings"]
+    assert [d["k"] for d in b["doublings"]] == [1]
     pd = pytest.importorskip("pandas")
     f = ecc.dask.frame(d)
     assert isinstance(f, pd.DataFrame) and len(f) == 120 and list(f.columns[:2]) == ["fate", "steps"]

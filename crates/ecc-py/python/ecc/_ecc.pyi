@@ -1320,6 +1320,8 @@ def bifurcation(
     window: int = 64,
     tol: float = 1e-6,
     locate: bool = True,
+    walk: Literal["chunked", "heads", "chain"] = "chunked",
+    start: Optional[ArrayLike] = None,
     threads: Optional[int] = None,
 ) -> _BifurcationTable: ...
 def locate_doublings(

@@ -1,10 +1,10 @@
 """The analyses at scale on a Dask cluster (``dask.distributed``).
 
-The grid of a basin or a design map, or the rollouts of a rough-terrain estimate, are cut into
-chunks; each chunk is one task that calls the Rust core on a worker (``ecc.basin(...,
-cells=...)``, ``ecc.mfpt(..., rollouts_range=...)``, ``ecc.design_map(..., rows=...)``, the GIL
-released, every core of the worker used), and the results stream back into one table as they
-finish. Every item's result depends on its index only (a rollout draws from its own random
+The grid of a basin or a design map, the rollouts of a rough-terrain estimate, or the chunks
+of a bifurcation diagram are cut into tasks; each task calls the Rust core on a worker
+(``ecc.basin(..., cells=...)``, ``ecc.mfpt(..., rollouts_range=...)``, ``ecc.design_map(...,
+rows=...)``, ``ecc.bifurcation(..., walk=...)``, the GIL released, every core of the worker
+used), and the results stream back into one table as they finish. Every item's result depends on its index only (a rollout draws from its own random
 stream), so the table is the same, bit for bit, as the single-process call, however the work
 is cut and wherever it runs; a task lost with a worker that died is run again by the scheduler
 and its chunk is written once, into its own place.
@@ -33,7 +33,7 @@ import ecc
 if TYPE_CHECKING:  # pragma: no cover
     from distributed import Client
 
-__all__ = ["basin", "mfpt", "design_map", "frame"]
+__all__ = ["basin", "bifurcation", "mfpt", "design_map", "frame"]
 
 _Scenario = Union[str, "os.PathLike[str]"]
 
@@ -112,6 +112,83 @@ def basin(
         "cells": (0, n),
         "complete": complete,
     }
+
+
+# The chunk of `ecc.bifurcation` (ecc_sim::analysis::bifurcation::BifurcationConfig::default().chunk):
+# the heads of chunks of this many values continue one another in sequence.
+_BIFURCATION_CHUNK = 16
+
+
+def _bifurcation_part(scenario: str, param: str, values: np.ndarray, kw: dict[str, Any]) -> dict[str, Any]:
+    return dict(ecc.bifurcation(scenario, param, values, locate=False, **kw))
+
+
+def bifurcation(
+    client: "Client",
+    scenario: _Scenario,
+    param: str,
+    values: ArrayLike,
+    *,
+    transient: int = 200,
+    window: int = 64,
+    tol: float = 1e-6,
+    locate: bool = True,
+    threads: Optional[int] = None,
+) -> dict[str, Any]:
+    """``ecc.bifurcation`` on the cluster: the chunk heads (every 16th value, walked in sequence)
+    as one task, then the rest of every chunk as one task each, continued from its head's last
+    state; the doublings located here from the merged rows. The same table as
+    ``ecc.bifurcation(scenario, param, values, ...)``."""
+    name = _name(scenario)
+    values = np.asarray(values, dtype=np.float64)
+    kw: dict[str, Any] = dict(transient=transient, window=window, tol=tol, threads=threads)
+    c = _BIFURCATION_CHUNK
+    heads = client.submit(_bifurcation_part, name, param, values[::c], dict(kw, walk="heads"), pure=False).result()
+    parts: list[Any] = []
+    for i, a in enumerate(range(0, len(values), c)):
+        rest = values[a + 1 : a + c]
+        mine = heads["point_row"] == i
+        start = heads["x"][mine][-1] if heads["status"][i] in ("periodic", "unsettled", "aperiodic") and mine.any() else None
+        parts.append(client.submit(_bifurcation_part, name, param, rest, dict(kw, walk="chain", start=start), pure=False) if len(rest) else None)
+    done = _gather(client, [p for p in parts if p is not None])
+    rests = iter(done)
+    # Rows in the order of the values: head i, then the rest of chunk i.
+    tables: list[tuple[dict[str, Any], int]] = []
+    for i, p in enumerate(parts):
+        tables.append((heads, i))
+        if p is not None:
+            t = next(rests)
+            tables.extend((t, j) for j in range(len(t["value"])))
+    out: dict[str, Any] = {"param": param}
+    for key, dtype in (("value", np.float64), ("period", np.int64), ("fell_after", np.int64)):
+        out[key] = np.array([t[key][j] for t, j in tables], dtype=dtype)
+    out["status"] = tuple(t["status"][j] for t, j in tables)
+    out["why"] = tuple(t["why"][j] for t, j in tables)
+    point_row: list[np.ndarray] = []
+    step_period: list[np.ndarray] = []
+    length: list[np.ndarray] = []
+    x: list[np.ndarray] = []
+    for row, (t, j) in enumerate(tables):
+        mine = t["point_row"] == j
+        point_row.append(np.full(int(mine.sum()), row, dtype=np.int64))
+        step_period.append(t["step_period"][mine])
+        length.append(t["length"][mine])
+        x.append(t["x"][mine])
+    out["point_row"] = np.concatenate(point_row)
+    out["step_period"] = np.concatenate(step_period)
+    out["length"] = np.concatenate(length)
+    out["x"] = np.concatenate(x).reshape(-1, 3)
+    out["complete"] = all(s != "not_computed" for s in out["status"])
+    if locate:
+        last = np.full((len(tables), 3), np.nan)
+        for row in range(len(tables)):
+            mine = out["point_row"] == row
+            if mine.any():
+                last[row] = out["x"][mine][-1]
+        out["doublings"] = ecc.locate_doublings(name, param, out["value"], list(out["status"]), out["period"].tolist(), last, threads=threads)
+    else:
+        out["doublings"] = []
+    return out
 
 
 def _mfpt_part(scenario: str, sigmas: np.ndarray, rng: tuple[int, int], kw: dict[str, Any]) -> dict[str, Any]:

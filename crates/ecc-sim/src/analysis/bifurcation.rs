@@ -543,7 +543,11 @@ fn walk_value<F: Family>(
     }
 }
 
-fn check(cfg: &BifurcationConfig, values: &[f64]) -> Result<(), AnalysisError> {
+/// Checks the settings and values.
+///
+/// # Errors
+/// [`AnalysisError::Invalid`] naming the setting.
+pub fn check(cfg: &BifurcationConfig, values: &[f64]) -> Result<(), AnalysisError> {
     if values.is_empty() || values.iter().any(|v| !v.is_finite()) {
         return Err(invalid("values", "at least one value, all finite"));
     }

@@ -29,6 +29,7 @@
 pub mod basin;
 pub mod bifurcation;
 pub mod design;
+pub mod markov;
 pub mod period;
 pub mod stats;
 pub mod terrain;

@@ -210,7 +210,11 @@ fn dropped_replies_survive_below_the_watchdog_and_stop_above_it() {
         // presumably the last reply before the window arrived a tick late, so the first dropped
         // tick read it as fresh and a stale tick fell just before the run.
         let run = i64::from(r.report.faults.max_stale_run[0]);
-        assert!((dropped - 1..=dropped + 2).contains(&run), "{:?}", r.report.faults);
+        assert!(
+            (dropped - 1..=dropped + 2).contains(&run),
+            "{:?}",
+            r.report.faults
+        );
 
         let r = walk(bus, "[drop]\nmotors = [0]\nat = 1.0\nduration = 0.2", 3.0, None);
         sane(&r, false);

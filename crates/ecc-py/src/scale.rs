@@ -225,7 +225,7 @@ pub fn py_cycle<'py>(
 
 fn find_cycle<S: Study>(s: &S, cfg: &BifurcationConfig, ctl: &Control) -> Result<bifurcation::Orbit> {
     let m = WalkerMap::new(s.clone()).map_err(analysis_err)?;
-    bifurcation::attractor(&m, cfg, &mut ctl.stopper()).map_err(Error::Value)
+    bifurcation::attractor(&m, cfg, &mut ctl.stopper()).map_err(|e| Error::Value(e.to_string()))
 }
 
 /// The cycle's points given as a (k, 3) array.

@@ -416,39 +416,57 @@ pub fn periodic_orbit<M: StepMap + ?Sized>(
     })
 }
 
+/// Why [`attractor`] found no cycle.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CycleError {
+    /// Stopped by the caller.
+    Interrupted,
+    /// The walk fell, is not periodic, or Newton failed, in words.
+    NotFound(String),
+}
+
+impl core::fmt::Display for CycleError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            CycleError::Interrupted => f.write_str("interrupted"),
+            CycleError::NotFound(why) => f.write_str(why),
+        }
+    }
+}
+
 /// The attracting cycle of `m` from its start: `transient` steps, the regime of the next
 /// `window`, and (when periodic with period k) the period-k orbit by Newton from the last point.
 ///
 /// # Errors
-/// In words: the walker fell, the window is not periodic, or Newton failed; `Ok(None)`-like
-/// interruption is [`OrbitError::Step`]`(`[`StepFail::Interrupted`]`)` as text "interrupted".
+/// [`CycleError::NotFound`] saying why (the walker fell, the window is not periodic, or Newton
+/// failed); [`CycleError::Interrupted`] when `stop` said yes.
 pub fn attractor<M: StepMap + ?Sized>(
     m: &M,
     cfg: &BifurcationConfig,
     stop: &mut dyn FnMut() -> bool,
-) -> Result<Orbit, String> {
-    let text = |e: StepFail| match e {
-        StepFail::Fell(w) => format!("the walk from the initial state fell: {w}"),
-        StepFail::Interrupted => "interrupted".into(),
+) -> Result<Orbit, CycleError> {
+    let fail = |e: StepFail| match e {
+        StepFail::Fell(w) => CycleError::NotFound(format!("the walk from the initial state fell: {w}")),
+        StepFail::Interrupted => CycleError::Interrupted,
     };
-    let mut x = m.start(stop).map_err(text)?;
+    let mut x = m.start(stop).map_err(fail)?;
     for _ in 0..cfg.transient {
-        x = m.step(&x, stop).map_err(text)?.x_next;
+        x = m.step(&x, stop).map_err(fail)?.x_next;
     }
     let mut xs = Vec::with_capacity(cfg.window as usize);
     for _ in 0..cfg.window {
-        x = m.step(&x, stop).map_err(text)?.x_next;
+        x = m.step(&x, stop).map_err(fail)?.x_next;
         xs.push(x);
     }
     match period::detect(&xs, cfg.tol, cfg.max_period) {
         Regime::Periodic(k) => periodic_orbit(m, &x, k, &cfg.orbit, stop).map_err(|e| match e {
-            OrbitError::Step(StepFail::Interrupted) => "interrupted".to_string(),
-            e => format!("no period-{k} orbit: {e}"),
+            OrbitError::Step(StepFail::Interrupted) => CycleError::Interrupted,
+            e => CycleError::NotFound(format!("no period-{k} orbit: {e}")),
         }),
-        r => Err(format!(
+        r => Err(CycleError::NotFound(format!(
             "the walk from the initial state is not periodic after {} steps ({r})",
             cfg.transient + cfg.window
-        )),
+        ))),
     }
 }
 
@@ -819,12 +837,15 @@ fn locate<F: Family>(
             Err(e) => return fail(d, e),
         };
     }
-    if r != ib && mu_b < -1.0 {
+    // Followed past the bracket to a crossing: bisect between the last two values followed.
+    let mu_a = if r != ib && mu_b < -1.0 {
         pa = ra;
         xa = x_ra;
         d.bracket = (pa, pb);
-    }
-    let mu_a = if r != ib && mu_b < -1.0 { mu_ra } else { mu_a };
+        mu_ra
+    } else {
+        mu_a
+    };
     d.multipliers = (mu_a, mu_b);
     if !(mu_a > -1.0 && mu_b < -1.0) {
         return fail(

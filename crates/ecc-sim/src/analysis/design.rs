@@ -26,6 +26,19 @@ pub struct MfptAt {
     pub seed: u64,
 }
 
+impl MfptAt {
+    /// The rough-terrain settings of one cell (one sigma, a 95 % interval).
+    pub fn config(&self) -> TerrainConfig {
+        TerrainConfig {
+            sigmas: vec![self.sigma],
+            rollouts: self.rollouts,
+            cap: self.cap,
+            seed: self.seed,
+            level: 0.95,
+        }
+    }
+}
+
 /// Settings of a design map.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DesignConfig {
@@ -232,13 +245,6 @@ fn cell<S: Study>(
         }
     }
     if let Some(t) = &cfg.mfpt {
-        let tc = TerrainConfig {
-            sigmas: vec![t.sigma],
-            rollouts: t.rollouts,
-            cap: t.cap,
-            seed: t.seed,
-            level: 0.95,
-        };
         // The cell's rollouts in sequence (the cells are the parallel items), each from its own
         // stream: rollout `i` of cell `idx` is stream `idx << 32 | i`.
         let Some(phi0) = s.param("phi") else {
@@ -253,7 +259,7 @@ fn cell<S: Study>(
                 None => return out,
             }
         }
-        m.mfpt = terrain::row(t.sigma, &done, tc.level).mfpt.mean;
+        m.mfpt = terrain::row(t.sigma, &done, t.config().level).mfpt.mean;
     }
     out.status = CellStatus::Gait;
     out
@@ -277,13 +283,7 @@ fn check<S: Study>(base: &S, cfg: &DesignConfig) -> Result<(), AnalysisError> {
         return Err(invalid("grid", "at least one value per axis, all finite"));
     }
     if let Some(t) = &cfg.mfpt {
-        terrain::check(&TerrainConfig {
-            sigmas: vec![t.sigma],
-            rollouts: t.rollouts,
-            cap: t.cap,
-            seed: t.seed,
-            level: 0.95,
-        })?;
+        terrain::check(&t.config())?;
     }
     Ok(())
 }

@@ -11,7 +11,9 @@ use super::walker::CliScenario;
 use super::{interrupt, load_any, out, CliError};
 use clap::Args;
 use ecc_sim::analysis::basin::{self, BasinConfig, Fate};
-use ecc_sim::analysis::bifurcation::{self, BifurcationConfig, RowStatus, WalkerFamily, WalkerMap};
+use ecc_sim::analysis::bifurcation::{
+    self, BifurcationConfig, CycleError, RowStatus, WalkerFamily, WalkerMap,
+};
 use ecc_sim::analysis::design::{self, CellStatus, DesignConfig, MfptAt};
 use ecc_sim::analysis::period::Regime;
 use ecc_sim::analysis::terrain::{self, TerrainConfig};
@@ -310,6 +312,24 @@ fn finish(
     Ok(())
 }
 
+/// The gait's cycle ([`bifurcation::attractor`] with the default settings), its failure as the
+/// command's error.
+fn cycle_of<S: CliScenario>(
+    s: &S,
+    map: &WalkerMap<S>,
+    stop: &mut dyn FnMut() -> bool,
+) -> Result<bifurcation::Orbit, CliError> {
+    bifurcation::attractor(map, &BifurcationConfig::default(), stop).map_err(|e| match e {
+        CycleError::Interrupted => {
+            interrupted_error("while finding the gait's cycle; nothing was written".into())
+        }
+        CycleError::NotFound(err) => CliError::NoFixedPoint {
+            scenario: s.name().into(),
+            err,
+        },
+    })
+}
+
 fn header<S: CliScenario>(w: &mut impl Write, s: &S) {
     out!(w, "scenario:   {} — {}", s.name(), s.description());
     out!(w, "controller: {}", s.controller_line());
@@ -571,17 +591,7 @@ fn basin_of<S: CliScenario>(s: &S, a: &BasinArgs, w: &mut impl Write) -> Result<
     let outs = outputs(&a.common, s.name(), "basin")?;
     let map = WalkerMap::new(s.clone()).map_err(analysis_error)?;
     header(w, s);
-    let cfg0 = BifurcationConfig::default();
-    let cycle = bifurcation::attractor(&map, &cfg0, &mut interrupt::interrupted).map_err(|why| {
-        if why == "interrupted" {
-            interrupted_error("while finding the gait's cycle; nothing was written".into())
-        } else {
-            CliError::NoFixedPoint {
-                scenario: s.name().into(),
-                err: why,
-            }
-        }
-    })?;
+    let cycle = cycle_of(s, &map, &mut interrupt::interrupted)?;
     let c = cycle.points[0];
     out!(
         w,
@@ -823,17 +833,7 @@ fn mfpt_of<S: CliScenario>(
 ) -> Result<(String, terrain::Terrain), CliError> {
     let map = WalkerMap::new(s.clone()).map_err(analysis_error)?;
     pb.suspend(|| header(w, s));
-    let cycle =
-        bifurcation::attractor(&map, &BifurcationConfig::default(), &mut || (ctl.stop)()).map_err(|why| {
-            if why == "interrupted" {
-                interrupted_error("while finding a gait's cycle; nothing was written".into())
-            } else {
-                CliError::NoFixedPoint {
-                    scenario: s.name().into(),
-                    err: why,
-                }
-            }
-        })?;
+    let cycle = cycle_of(s, &map, &mut || (ctl.stop)())?;
     let start = s.model().state_from_section(&cycle.points[0]);
     let t = on_threads(a.common.threads, || terrain::mfpt(s, &start, cfg, ctl))?.map_err(analysis_error)?;
     pb.suspend(|| {

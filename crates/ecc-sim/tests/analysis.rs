@@ -216,3 +216,47 @@ fn the_regimes_of_the_passive_walker_on_gentle_slopes_are_period_1() {
     }
     assert!(d.doublings.is_empty());
 }
+
+#[test]
+fn the_markov_chain_is_built_from_the_walk_and_is_the_same_on_any_number_of_threads() {
+    use ecc_sim::analysis::markov::{markov_mfpt, MarkovConfig};
+    let s = goswami();
+    let (_, cycle) = cycle_of(&s);
+    let start = s.model.state_from_section(&cycle.points[0]);
+    let cfg = MarkovConfig {
+        sigma: 0.006,
+        nodes: [6, 4, 3, 2],
+        pilot: 800,
+        ..MarkovConfig::default()
+    };
+    let r = on(2)
+        .install(|| markov_mfpt(&s, &start, &cfg, &Control::none()))
+        .unwrap();
+    assert!(r.complete && r.states == 144 && r.transitions > r.states, "{r:?}");
+    // A metastable walk: it falls, but not at once.
+    assert!(r.lambda2 > 0.5 && r.lambda2 < 1.0, "{r:?}");
+    assert!((r.mfpt - 1.0 / (1.0 - r.lambda2)).abs() < 1e-9 * r.mfpt);
+    assert!(r.mfpt_start.is_finite() && r.mfpt_start >= 1.0, "{r:?}");
+    assert!(r.outside >= 0.0 && r.outside <= r.outside_max && r.outside_max <= 1.0 + 1e-12);
+    assert_eq!(
+        r,
+        on(1)
+            .install(|| markov_mfpt(&s, &start, &cfg, &Control::none()))
+            .unwrap()
+    );
+    // On smooth ground there is no chain to build: an error that says so, not a NaN.
+    let e = markov_mfpt(&s, &start, &MarkovConfig { sigma: 0.0, ..cfg }, &Control::none()).unwrap_err();
+    assert!(e.to_string().contains("sigma"), "{e}");
+    // Stopped at once: marked incomplete, nothing made up.
+    let stopped = markov_mfpt(
+        &s,
+        &start,
+        &cfg,
+        &Control {
+            stop: &|| true,
+            progress: &|_| {},
+        },
+    )
+    .unwrap();
+    assert!(!stopped.complete && stopped.mfpt.is_nan());
+}

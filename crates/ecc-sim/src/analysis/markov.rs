@@ -226,10 +226,10 @@ impl Frame {
         let axes = Matrix4::from_columns(&order.map(|i| e.eigenvectors.column(i).into_owned()));
         Ok(Self { mean, scale, axes })
     }
-    fn to_u(&self, y: &ChainPoint) -> Vector4<f64> {
+    fn principal(&self, y: &ChainPoint) -> Vector4<f64> {
         self.axes.transpose() * (y - self.mean).component_div(&self.scale)
     }
-    fn from_u(&self, u: &Vector4<f64>) -> ChainPoint {
+    fn chain_point(&self, u: &Vector4<f64>) -> ChainPoint {
         self.mean + (self.axes * u).component_mul(&self.scale)
     }
 }
@@ -246,7 +246,7 @@ struct Mesh {
 impl Mesh {
     fn around(cloud: &[ChainPoint], cfg: &MarkovConfig) -> Result<Self, AnalysisError> {
         let frame = Frame::of(cloud)?;
-        let us: Vec<Vector4<f64>> = cloud.iter().map(|y| frame.to_u(y)).collect();
+        let us: Vec<Vector4<f64>> = cloud.iter().map(|y| frame.principal(y)).collect();
         let mut lo = [0.0; 4];
         let mut step = [0.0; 4];
         for d in 0..4 {
@@ -277,12 +277,12 @@ impl Mesh {
             u[d] = self.lo[d] + self.step[d] * (r % self.n[d]) as f64;
             r /= self.n[d];
         }
-        self.frame.from_u(&u)
+        self.frame.chain_point(&u)
     }
     /// The 16 corners around `y` (clamped into the box) with their multilinear weights, and
     /// whether `y` lay outside the box.
     fn corners(&self, y: &ChainPoint) -> ([(usize, f64); 16], bool) {
-        let u = self.frame.to_u(y);
+        let u = self.frame.principal(y);
         let mut base = [0usize; 4];
         let mut frac = [0.0; 4];
         let mut outside = false;

@@ -7,7 +7,7 @@
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use ecc_sim::analysis::basin::{self, BasinConfig};
 use ecc_sim::analysis::bifurcation::{self, BifurcationConfig, WalkerFamily, WalkerMap};
-use ecc_sim::analysis::terrain::{self, TerrainConfig};
+use ecc_sim::analysis::terrain::{self, Ground, TerrainConfig};
 use ecc_sim::analysis::{linspace, Control};
 use ecc_sim::scenario::Scenario;
 use ecc_sim::walker::WalkerModel;
@@ -50,6 +50,7 @@ fn benches(c: &mut Criterion) {
     };
     let start = s.model.state_from_section(&x);
     let tcfg = TerrainConfig {
+        ground: Ground::Slope,
         sigmas: vec![0.01],
         rollouts: 32,
         cap: 100,

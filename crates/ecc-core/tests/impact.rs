@@ -246,6 +246,33 @@ proptest! {
         prop_assert_eq!(m.heel_strike_guard_rate(&x), x.dtheta[0] + x.dtheta[1]);
         prop_assert_eq!(m.is_heel_strike(&x), x.theta[0] > x.theta[1] && x.dtheta[0] + x.dtheta[1] > 0.0);
     }
+
+    #[test]
+    fn a_dropped_ground_moves_the_guard_to_the_foothold_below(p in any_params(), x in state(), d in -0.2f64..0.2) {
+        let m = model(p);
+        let drop = d * p.l;
+        let md = m.with_ground_drop(drop).unwrap();
+        let f = swing_foot_point(&p).pos(&x.theta);
+        // The next ground: the line of slope phi through (0, -drop); the guard is the foot's
+        // depth below it, along the normal (sin phi, cos phi).
+        let depth = -((f[0] * p.phi.sin() + f[1] * p.phi.cos()) + drop * p.phi.cos());
+        assert_close(md.heel_strike_guard(&x.theta), depth, 1e-14 * p.l * 8.0, "dropped guard");
+        // Its rate is the derivative along the motion (five-point difference in time).
+        let along = |t: f64| md.heel_strike_guard(&(x.theta + x.dtheta * t));
+        assert_close(md.heel_strike_guard_rate(&x), d5(along, 1e-4), 1e-8 * (1.0 + x.dtheta.norm()) * p.l, "rate");
+        prop_assert_eq!(md.is_heel_strike(&x), x.theta[0] > x.theta[1] && md.heel_strike_guard_rate(&x) > 0.0);
+        // With the legs crossed, the depth has the sign of the angle form at no drop.
+        if x.theta[0] - x.theta[1] > 1e-3 {
+            let tiny = m.with_ground_drop(1e-300).unwrap();
+            let g0 = m.heel_strike_guard(&x.theta);
+            if g0.abs() > 1e-9 {
+                prop_assert_eq!(tiny.heel_strike_guard(&x.theta) > 0.0, g0 > 0.0);
+            }
+        }
+        // A drop of zero is the surface itself, bit for bit; a drop beyond half a leg is refused.
+        prop_assert_eq!(m.with_ground_drop(0.0).unwrap(), m);
+        prop_assert!(m.with_ground_drop(0.6 * p.l).is_err() && m.with_ground_drop(f64::NAN).is_err());
+    }
 }
 
 #[test]

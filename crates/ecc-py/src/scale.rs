@@ -19,7 +19,7 @@ use ecc_sim::analysis::basin::{self, BasinConfig, Fate};
 use ecc_sim::analysis::bifurcation::{self, BifurcationConfig, Row, RowStatus, WalkerFamily, WalkerMap};
 use ecc_sim::analysis::design::{self, DesignConfig, MfptAt};
 use ecc_sim::analysis::period::Regime;
-use ecc_sim::analysis::terrain::{self, Rollout, TerrainConfig};
+use ecc_sim::analysis::terrain::{self, Ground, Rollout, TerrainConfig};
 use ecc_sim::analysis::{stats, AnalysisError, Control, Study};
 use ecc_sim::kneed::KneedScenario;
 use ecc_sim::poincare::{GaitCriteria, PoincareConfig, Return, SectionPoint};
@@ -657,25 +657,34 @@ pub fn py_basin<'py>(
     table_or_raise(py, d, err)
 }
 
-/// The mean first-passage time (steps to a fall) on rough ground: every step on a slope
-/// `phi0 + sigma z` (z standard normal, a new one per step), for each sigma `rollouts` seeded
-/// rollouts of at most `cap` steps from the cycle (`start`: its (3,) section point, default the
-/// cycle's first point). `rollouts_range=(start, stop)` runs only those rollouts of each sigma.
+/// A kind of rough ground by name (`slope` or `height`).
+fn ground_arg(what: &str, v: &str) -> Result<Ground> {
+    v.parse()
+        .map_err(|e: String| Error::Value(format!("`{what}`: {e}")))
+}
+
+/// The mean first-passage time (steps to a fall) on rough ground: with `ground="slope"` every
+/// step on a slope `phi0 + sigma z` (sigma in rad), with `ground="height"` every foothold
+/// `sigma z` m below the one before on the scenario's slope (z standard normal, a new one per
+/// step); for each sigma `rollouts` seeded rollouts of at most `cap` steps from the cycle
+/// (`start`: its (3,) section point, default the cycle's first point).
+/// `rollouts_range=(start, stop)` runs only those rollouts of each sigma.
 ///
-/// Returns a dict: `sigma`, `rollouts`, `falls`, `steps` (steps tried), `mfpt`, `mfpt_lo`,
+/// Returns a dict: `ground`, `sigma`, `rollouts`, `falls`, `steps` (steps tried), `mfpt`, `mfpt_lo`,
 /// `mfpt_hi` (95 % or `level` interval; inf when none fell), `rollout_steps` and `rollout_fell`
 /// (shape (len(sigma), rollouts in the range); steps -1 when not run), `rollouts_range`,
 /// `complete`.
 #[pyfunction(name = "mfpt")]
-#[pyo3(signature = (scenario, sigmas, /, *, rollouts = IntArg::of(200), cap = IntArg::of(1000), seed = IntArg::of(1), start = None, rollouts_range = None, level = 0.95, threads = None))]
+#[pyo3(signature = (scenario, sigmas, /, *, ground = "slope", rollouts = IntArg::of(200), cap = IntArg::of(1000), seed = IntArg::of(1), start = None, rollouts_range = None, level = 0.95, threads = None))]
 #[pyo3(
-    text_signature = "(scenario, sigmas, /, *, rollouts=200, cap=1000, seed=1, start=None, rollouts_range=None, level=0.95, threads=None)"
+    text_signature = "(scenario, sigmas, /, *, ground='slope', rollouts=200, cap=1000, seed=1, start=None, rollouts_range=None, level=0.95, threads=None)"
 )]
 #[allow(clippy::too_many_arguments)]
 pub fn py_mfpt<'py>(
     py: Python<'py>,
     scenario: &Bound<'py, PyAny>,
     sigmas: ArrayIn<'py>,
+    ground: &str,
     rollouts: IntArg,
     cap: IntArg,
     seed: IntArg,
@@ -686,6 +695,7 @@ pub fn py_mfpt<'py>(
 ) -> Result<Bound<'py, PyDict>> {
     let s = study_arg(scenario, "mfpt")?;
     let cfg = TerrainConfig {
+        ground: ground_arg("ground", ground)?,
         sigmas: f64s("sigmas", &sigmas)?,
         rollouts: rollouts.to_u32("rollouts")?,
         cap: cap.to_u32("cap")?,
@@ -725,6 +735,7 @@ pub fn py_mfpt<'py>(
         .map(|(&sg, rs)| terrain::row(sg, &rs.iter().flatten().copied().collect::<Vec<_>>(), level))
         .collect();
     let d = PyDict::new(py);
+    d.set_item("ground", cfg.ground.name())?;
     d.set_item("sigma", arr_f(py, cfg.sigmas.clone()))?;
     d.set_item(
         "rollouts",
@@ -778,7 +789,7 @@ pub fn py_mfpt_estimate(falls: IntArg, steps: IntArg, level: f64) -> Result<(f64
 
 /// A design map over `x_param` = `xs` × `y_param` = `ys`: per cell the period-1 fixed point
 /// (continued along each row), its stability, one step on the cycle for torques, ZMP range and
-/// cost of transport, and with `mfpt_sigma` the MFPT at that roughness. `rows=(start, stop)`
+/// cost of transport, and with `mfpt_sigma` the MFPT at that roughness (of `mfpt_ground`: `slope`, rad, or `height`, m). `rows=(start, stop)`
 /// computes only those y rows.
 ///
 /// Returns a dict: `x`, `y` (per cell, y outer), `status` (tuple: `gait`, `unstable`,
@@ -786,9 +797,9 @@ pub fn py_mfpt_estimate(falls: IntArg, steps: IntArg, level: f64) -> Result<(f64
 /// `length`, `spectral_radius`, `max_abs_u1`, `max_abs_u2`, `zmp_min`, `zmp_max`,
 /// `cost_of_transport`, `mfpt` (NaN where not computed), `rows`, `complete`.
 #[pyfunction(name = "design_map")]
-#[pyo3(signature = (scenario, x_param, xs, y_param, ys, /, *, warmup = IntArg::of(20), mfpt_sigma = None, rollouts = IntArg::of(50), cap = IntArg::of(500), seed = IntArg::of(1), rows = None, threads = None))]
+#[pyo3(signature = (scenario, x_param, xs, y_param, ys, /, *, warmup = IntArg::of(20), mfpt_sigma = None, mfpt_ground = "slope", rollouts = IntArg::of(50), cap = IntArg::of(500), seed = IntArg::of(1), rows = None, threads = None))]
 #[pyo3(
-    text_signature = "(scenario, x_param, xs, y_param, ys, /, *, warmup=20, mfpt_sigma=None, rollouts=50, cap=500, seed=1, rows=None, threads=None)"
+    text_signature = "(scenario, x_param, xs, y_param, ys, /, *, warmup=20, mfpt_sigma=None, mfpt_ground='slope', rollouts=50, cap=500, seed=1, rows=None, threads=None)"
 )]
 #[allow(clippy::too_many_arguments)]
 pub fn py_design_map<'py>(
@@ -800,6 +811,7 @@ pub fn py_design_map<'py>(
     ys: ArrayIn<'py>,
     warmup: IntArg,
     mfpt_sigma: Option<f64>,
+    mfpt_ground: &str,
     rollouts: IntArg,
     cap: IntArg,
     seed: IntArg,
@@ -817,6 +829,7 @@ pub fn py_design_map<'py>(
         gait: GaitCriteria::default(),
         mfpt: match mfpt_sigma {
             Some(sigma) => Some(MfptAt {
+                ground: ground_arg("mfpt_ground", mfpt_ground)?,
                 sigma,
                 rollouts: rollouts.to_u32("rollouts")?,
                 cap: cap.to_u32("cap")?,

@@ -81,6 +81,30 @@ def test_mfpt_is_unbounded_without_roughness_and_parts_match() -> None:
     assert not np.array_equal(other_seed["rollout_steps"], t["rollout_steps"][1:])
 
 
+def test_mfpt_on_step_heights_matches_the_cli(ecc_sim_bin: Path, tmp_path: Path) -> None:
+    # Footholds sigma z metres below the one before: none falls on flat ground, and a spread of
+    # 3 mm (a 1 m leg) brings the passive walker down within tens of steps.
+    t = ecc.mfpt(GOSWAMI, [0.0, 0.003], ground="height", rollouts=12, cap=60, seed=3)
+    assert t["ground"] == "height" and t["falls"][0] == 0 and np.isinf(t["mfpt"][0])
+    assert t["falls"][1] > 0 and t["mfpt"][1] < 60
+    slope = ecc.mfpt(GOSWAMI, [0.003], rollouts=12, cap=60, seed=3)
+    assert slope["ground"] == "slope" and not np.array_equal(slope["rollout_steps"], t["rollout_steps"][1:])
+    subprocess.run(
+        [str(ecc_sim_bin), "mfpt", GOSWAMI, "--ground", "height", "--sigma", "0:0.003", "--sigmas", "2",
+         "--rollouts", "12", "--cap", "60", "--seed", "3", "--no-png", "--csv", "m.csv"],
+        cwd=tmp_path, capture_output=True, text=True, check=True,
+    )
+    with open(tmp_path / "m.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["ground"] for r in rows] == ["height", "height"]
+    assert [int(r["falls"]) for r in rows] == t["falls"].tolist()
+    assert [int(r["steps"]) for r in rows] == t["steps"].tolist()
+    with pytest.raises(ValueError, match="ground"):
+        ecc.mfpt(GOSWAMI, [0.01], ground="gravel")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="mfpt_ground"):
+        ecc.design_map("fig7", "lambda", [0.25], "mu", [8.0], mfpt_sigma=0.01, mfpt_ground="ice")  # type: ignore[arg-type]
+
+
 def test_design_map_matches_the_cli(ecc_sim_bin: Path, tmp_path: Path) -> None:
     t = ecc.design_map("fig7", "lambda", [0.25, 0.34], "mu", [8.0, 10.0])
     subprocess.run(
@@ -138,6 +162,9 @@ def test_dask_tables_equal_the_single_process_ones(client: Any) -> None:
     dm = ecc.dask.mfpt(client, GOSWAMI, [0.0, 0.02], rollouts=12, cap=60, seed=3, chunk=5, threads=1)
     for k in ("rollouts", "falls", "steps", "mfpt", "mfpt_lo", "mfpt_hi", "rollout_steps", "rollout_fell"):
         assert np.array_equal(dm[k], m[k]), k
+    h = ecc.mfpt(GOSWAMI, [0.003], ground="height", rollouts=10, cap=60, seed=3)
+    dh = ecc.dask.mfpt(client, GOSWAMI, [0.003], ground="height", rollouts=10, cap=60, seed=3, chunk=4, threads=1)
+    assert dh["ground"] == "height" and np.array_equal(dh["rollout_steps"], h["rollout_steps"])
     t = ecc.design_map("fig7", "lambda", [0.25, 0.34], "mu", [8.0, 10.0])
     dt = ecc.dask.design_map(client, "fig7", "lambda", [0.25, 0.34], "mu", [8.0, 10.0], threads=1)
     assert dt["status"] == t["status"] and np.array_equal(dt["speed"], t["speed"], equal_nan=True)

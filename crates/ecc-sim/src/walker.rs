@@ -141,6 +141,14 @@ pub trait WalkerModel: Copy + Debug + PartialEq {
     fn step_length(&self, pre: &Self::State) -> f64;
     /// `m_total g`, N (the denominator of the cost of transport with the step length).
     fn weight(&self) -> f64;
+    /// The same walker with its next foothold `drop` m below the stance foot's surface
+    /// (vertically; negative: a step up): rough ground of step heights.
+    ///
+    /// # Errors
+    /// [`ParamError`] for a drop out of range.
+    fn with_ground_drop(self, drop: f64) -> Result<Self, ParamError>
+    where
+        Self: Sized;
 
     /// The detail accumulator at a step's start.
     fn detail_start() -> Self::DetailAcc;
@@ -227,6 +235,9 @@ impl WalkerModel for CompassModel {
     }
     fn weight(&self) -> f64 {
         self.total_mass() * self.params().g
+    }
+    fn with_ground_drop(self, drop: f64) -> Result<Self, ParamError> {
+        CompassModel::with_ground_drop(self, drop)
     }
     #[inline(always)]
     fn detail_start() {}

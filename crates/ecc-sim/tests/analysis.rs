@@ -8,7 +8,7 @@ use ecc_sim::analysis::bifurcation::{
 };
 use ecc_sim::analysis::design::{self, CellStatus, DesignConfig};
 use ecc_sim::analysis::period::Regime;
-use ecc_sim::analysis::terrain::{self, TerrainConfig};
+use ecc_sim::analysis::terrain::{self, Ground, TerrainConfig};
 use ecc_sim::analysis::{linspace, Control, Study};
 use ecc_sim::poincare::{self, GaitCriteria, PoincareConfig};
 use ecc_sim::scenario::Scenario;
@@ -125,6 +125,7 @@ fn mfpt_is_unbounded_on_smooth_ground_and_falls_with_roughness() {
     let (_, cycle) = cycle_of(&s);
     let start = s.model().state_from_section(&cycle.points[0]);
     let cfg = TerrainConfig {
+        ground: Ground::Slope,
         sigmas: vec![0.0, 0.01, 0.03],
         rollouts: 24,
         cap: 200,
@@ -259,4 +260,135 @@ fn the_markov_chain_is_built_from_the_walk_and_is_the_same_on_any_number_of_thre
     )
     .unwrap();
     assert!(!stopped.complete && stopped.mfpt.is_nan());
+}
+
+#[test]
+fn a_step_down_or_up_strikes_the_foothold_below_or_above_and_conserves_energy_on_the_way() {
+    use ecc_sim::hybrid::Advance;
+    use ecc_sim::walker::{WalkEvent, Walker};
+    let s = goswami();
+    let (_, cycle) = cycle_of(&s);
+    let start = s.model.state_from_section(&cycle.points[0]);
+    let phi = s.model.params().phi;
+    let cfg = ecc_sim::hybrid::SimConfig {
+        duration: 3.0,
+        record_every: 0,
+        ..*s.sim()
+    };
+    let mut strikes = Vec::new();
+    for drop in [0.003, 0.0, -0.0005] {
+        let m = s.model_on_ground(phi, drop).unwrap();
+        let mut sim = m.start(&cfg, *s.controller(), 0.0, &start).unwrap();
+        let ev = loop {
+            match sim.advance() {
+                Advance::Event(ev) if ev.is_heel_strike() => break ev,
+                Advance::Ended(o) => panic!("drop {drop}: {o:?}"),
+                _ => {}
+            }
+        };
+        let pre = *ev.pre();
+        // The swing foot is on the line of slope phi through (0, -drop), ahead of the stance
+        // foot, and the passive swing kept its energy (RK4 at h = 1 ms: ~1e-9 J).
+        let depth = m.swing_foot_clearance(&pre.theta) + drop * phi.cos();
+        assert!(
+            depth.abs() < 1e-9,
+            "drop {drop}: foot {depth:e} m off the foothold"
+        );
+        assert!(
+            pre.theta[0] > pre.theta[1],
+            "drop {drop}: legs crossed at the strike"
+        );
+        let de = m.energy(&pre) - m.energy(&start);
+        assert!(de.abs() < 1e-7, "drop {drop}: energy changed by {de:e} J");
+        strikes.push(ev.t());
+        // The state carries on: the step is walked from it as from any post-impact state.
+        let r = poincare::step_from_state(&m, s.controller(), &cfg, &start, &mut || false).unwrap();
+        assert_eq!(r.post, *ev.post());
+    }
+    // The descending foot reaches lower ground later, higher ground sooner.
+    assert!(
+        strikes[0] > strikes[1] && strikes[1] > strikes[2],
+        "strike times {strikes:?}"
+    );
+    // Ground the walker cannot stand on is refused with its name.
+    let e = s.model_on_ground(phi, 10.0).unwrap_err();
+    assert!(e.to_string().contains("drop"), "{e}");
+}
+
+#[test]
+fn the_kneed_biped_strikes_the_foothold_below_or_above_too() {
+    use ecc_sim::hybrid::Advance;
+    use ecc_sim::kneed::KneedScenario;
+    use ecc_sim::walker::{WalkEvent, Walker};
+    let s = KneedScenario::named("fig12").unwrap();
+    let m0 = WalkerMap::new(s.clone()).unwrap();
+    let cycle = bifurcation::attractor(&m0, &BifurcationConfig::default(), &mut || false).unwrap();
+    let start = s.model.state_from_section(&cycle.points[0]);
+    let phi = s.model.params().phi;
+    let cfg = ecc_sim::hybrid::SimConfig {
+        duration: 3.0,
+        record_every: 0,
+        ..*s.sim()
+    };
+    let mut strikes = Vec::new();
+    for drop in [0.004, 0.0, -0.002] {
+        let m = s.model_on_ground(phi, drop).unwrap();
+        assert_eq!(m.ground_drop(), drop);
+        let mut sim = m.start(&cfg, *s.controller(), 0.0, &start).unwrap();
+        let ev = loop {
+            match sim.advance() {
+                Advance::Event(ev) if ev.is_heel_strike() => break ev,
+                Advance::Ended(o) => panic!("drop {drop}: {o:?}"),
+                _ => {}
+            }
+        };
+        // The shank's tip (knee locked by then) is on the line through (0, -drop), ahead.
+        let pre = ev.pre();
+        let depth = m.swing_foot_clearance(&pre.theta) + drop * phi.cos();
+        assert!(
+            depth.abs() < 1e-9,
+            "drop {drop}: foot {depth:e} m off the foothold"
+        );
+        assert!(m.swing_foot_ahead(&pre.theta) > 0.1, "drop {drop}: foot behind");
+        strikes.push(ev.t());
+    }
+    assert!(
+        strikes[0] > strikes[1] && strikes[1] > strikes[2],
+        "strike times {strikes:?}"
+    );
+}
+
+#[test]
+fn mfpt_on_step_heights_is_unbounded_on_flat_ground_and_falls_with_their_spread() {
+    let s = goswami();
+    let (_, cycle) = cycle_of(&s);
+    let start = s.model.state_from_section(&cycle.points[0]);
+    let cfg = TerrainConfig {
+        ground: Ground::Height,
+        sigmas: vec![0.0, 0.003, 0.006],
+        rollouts: 24,
+        cap: 200,
+        seed: 3,
+        level: 0.95,
+    };
+    let t = on(2)
+        .install(|| terrain::mfpt(&s, &start, &cfg, &Control::none()))
+        .unwrap();
+    assert!(t.complete);
+    assert_eq!(t.rows[0].falls, 0, "never falls without steps");
+    assert!(t.rows[2].falls > 0);
+    let m: Vec<f64> = t.rows.iter().map(|r| r.mfpt.mean).collect();
+    assert!(m[0] > m[1] && m[1] > m[2], "{m:?}");
+    // Not the slope Monte Carlo under another name: the same seed on slopes differs.
+    let slopes = TerrainConfig {
+        ground: Ground::Slope,
+        ..cfg.clone()
+    };
+    assert_ne!(t, terrain::mfpt(&s, &start, &slopes, &Control::none()).unwrap());
+    assert_eq!(
+        t,
+        on(1)
+            .install(|| terrain::mfpt(&s, &start, &cfg, &Control::none()))
+            .unwrap()
+    );
 }

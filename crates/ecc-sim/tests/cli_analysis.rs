@@ -176,7 +176,7 @@ fn the_tables_do_not_depend_on_the_threads() {
     let rows: Vec<&str> = mfpt.lines().skip(1).collect();
     assert_eq!(rows.len(), 3);
     // sigma = 0: no fall within the cap, MFPT unbounded.
-    assert!(rows[0].starts_with("goswami,0,6,0,240,inf,"), "{mfpt}");
+    assert!(rows[0].starts_with("goswami,slope,0,6,0,240,inf,"), "{mfpt}");
 }
 
 #[test]

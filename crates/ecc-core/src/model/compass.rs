@@ -34,6 +34,10 @@ pub struct CompassModel {
     /// evaluations ([`Self::ground_reaction_with`], [`Self::hip_height_with`]).
     sin_phi: f64,
     cos_phi: f64,
+    /// How far the next foothold lies below the stance foot's surface, measured vertically, m
+    /// (`0`: the surface itself; `< 0`: a step up). Rough ground of step heights sets it anew
+    /// for every step ([`Self::with_ground_drop`]).
+    drop: f64,
 }
 
 /// Positions (m) of the compass biped's points, stance foot at the origin, `y` up.
@@ -158,7 +162,27 @@ impl CompassModel {
             mb: m * b,
             sin_phi,
             cos_phi,
+            drop: 0.0,
         }
+    }
+
+    /// The same walker with the next foothold `drop` m below the stance foot's surface
+    /// (vertically; negative: a step up): the ground the swing foot strikes is the line of
+    /// slope `phi` through `(0, -drop)`. Only the heel-strike guard changes; the dynamics, the
+    /// impact map (angles from the vertical) and every other guard stay those of the stance
+    /// foot's surface.
+    ///
+    /// # Errors
+    /// [`ParamError`] for a drop that is not finite or larger than half the leg in size.
+    pub fn with_ground_drop(self, drop: f64) -> Result<Self, ParamError> {
+        let half = 0.5 * self.p.l;
+        let drop = crate::error::check_range("drop", drop, -half, half, "m")?;
+        Ok(Self { drop, ..self })
+    }
+
+    /// The next foothold's drop below the stance foot's surface, m ([`Self::with_ground_drop`]).
+    pub fn ground_drop(&self) -> f64 {
+        self.drop
     }
 
     /// The parameters.
@@ -356,19 +380,37 @@ impl CompassModel {
     /// on the surface or the legs coincide. A heel strike is its zero crossing **rising** while the
     /// legs have crossed (`theta1 - theta2 > 0`); the same crossing before the legs cross is the
     /// mid-stance scuff and is not an impact (docs/conventions.md, "Heel strike"). See [`Self::is_heel_strike`].
+    ///
+    /// With a ground drop `d` ([`Self::with_ground_drop`]) the guard is the swing foot's depth
+    /// below the next ground, `-(clearance + d cos phi)` (m): zero when the foot is on the line
+    /// through `(0, -d)`. With the legs crossed it has the sign of the angle form at `d = 0`
+    /// (`-clearance = 2 l sin((theta1 + theta2 - 2 phi) / 2) sin((theta1 - theta2) / 2)`), which
+    /// stays the guard there, bit for bit.
     pub fn heel_strike_guard(&self, theta: &Vector2<f64>) -> f64 {
-        theta[0] + theta[1] - 2.0 * self.p.phi
+        if self.drop == 0.0 {
+            theta[0] + theta[1] - 2.0 * self.p.phi
+        } else {
+            -(self.swing_foot_clearance(theta) + self.drop * self.cos_phi)
+        }
     }
 
     /// Whether a state on the guard surface is a heel strike: legs crossed (`theta1 - theta2 > 0`)
-    /// and the guard rising (`dtheta1 + dtheta2 > 0`, swing foot moving into the ground).
+    /// and the guard rising (the swing foot moving into the ground: `dtheta1 + dtheta2 > 0` when
+    /// there is no drop).
     pub fn is_heel_strike(&self, x: &CompassState) -> bool {
-        x.theta[0] - x.theta[1] > 0.0 && x.dtheta[0] + x.dtheta[1] > 0.0
+        x.theta[0] - x.theta[1] > 0.0 && self.heel_strike_guard_rate(x) > 0.0
     }
 
-    /// Derivative of the guard along the motion, `dtheta1 + dtheta2`.
+    /// Derivative of the guard along the motion: `dtheta1 + dtheta2` without a drop, else
+    /// `l (sin(theta1 - phi) dtheta1 - sin(theta2 - phi) dtheta2)` (the clearance is
+    /// `l (cos(theta1 - phi) - cos(theta2 - phi))`).
     pub fn heel_strike_guard_rate(&self, x: &CompassState) -> f64 {
-        x.dtheta[0] + x.dtheta[1]
+        if self.drop == 0.0 {
+            x.dtheta[0] + x.dtheta[1]
+        } else {
+            let phi = self.p.phi;
+            self.p.l * (sin(x.theta[0] - phi) * x.dtheta[0] - sin(x.theta[1] - phi) * x.dtheta[1])
+        }
     }
 }
 

@@ -387,6 +387,9 @@ pub struct KneedModel {
     k13: f64,
     /// `k23 = m3 l2 b3`: `M23 = k23 cos(theta2 - theta3)`.
     k23: f64,
+    /// How far the next foothold lies below the stance foot's surface, vertically, m
+    /// ([`Self::with_ground_drop`]).
+    drop: f64,
 }
 
 /// `sin` and `cos` of the three angle differences, shared by `M`, `C` and the bias.
@@ -461,6 +464,35 @@ impl KneedModel {
             k12: p2 * l1,
             k13: p3 * l1,
             k23: m3 * l2 * b3,
+            drop: 0.0,
+        }
+    }
+
+    /// The same walker with the next foothold `drop` m below the stance foot's surface
+    /// (vertically; negative: a step up), as [`crate::model::compass::CompassModel::with_ground_drop`]:
+    /// only the heel-strike guard ([`Self::heel_strike_depth`]) changes.
+    ///
+    /// # Errors
+    /// [`ParamError`] for a drop that is not finite or larger than half the leg in size.
+    pub fn with_ground_drop(self, drop: f64) -> Result<Self, ParamError> {
+        let half = 0.5 * self.l1;
+        let drop = crate::error::check_range("drop", drop, -half, half, "m")?;
+        Ok(Self { drop, ..self })
+    }
+
+    /// The next foothold's drop below the stance foot's surface, m.
+    pub fn ground_drop(&self) -> f64 {
+        self.drop
+    }
+
+    /// The swing foot's depth below the next foothold's ground (m, `> 0` below), from its
+    /// clearance above the stance foot's surface: `-(clearance + drop cos phi)`.
+    #[inline]
+    pub fn heel_strike_depth(&self, clearance: f64) -> f64 {
+        if self.drop == 0.0 {
+            -clearance
+        } else {
+            -(clearance + self.drop * cos(self.p.phi))
         }
     }
 

@@ -1279,6 +1279,7 @@ class _BasinTable(TypedDict):
     complete: bool
 
 class _MfptTable(TypedDict):
+    ground: Literal["slope", "height"]
     sigma: _F
     rollouts: _I
     falls: _I
@@ -1354,6 +1355,7 @@ def mfpt(
     sigmas: ArrayLike,
     /,
     *,
+    ground: Literal["slope", "height"] = "slope",
     rollouts: int = 200,
     cap: int = 1000,
     seed: int = 1,
@@ -1373,6 +1375,7 @@ def design_map(
     *,
     warmup: int = 20,
     mfpt_sigma: Optional[float] = None,
+    mfpt_ground: Literal["slope", "height"] = "slope",
     rollouts: int = 50,
     cap: int = 500,
     seed: int = 1,

@@ -23,7 +23,7 @@ into a pandas DataFrame when pandas is installed.
 from __future__ import annotations
 
 import os
-from typing import TYPE_CHECKING, Any, Optional, Sequence, Union
+from typing import TYPE_CHECKING, Any, Literal, Optional, Sequence, Union
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -200,6 +200,7 @@ def mfpt(
     scenario: _Scenario,
     sigmas: ArrayLike,
     *,
+    ground: Literal["slope", "height"] = "slope",
     rollouts: int = 200,
     cap: int = 1000,
     seed: int = 1,
@@ -212,7 +213,7 @@ def mfpt(
     name = _name(scenario)
     sigmas = np.asarray(sigmas, dtype=np.float64)
     start = ecc.cycle(name)["points"][0]
-    kw: dict[str, Any] = dict(rollouts=rollouts, cap=cap, seed=seed, start=start, level=level, threads=threads)
+    kw: dict[str, Any] = dict(ground=ground, rollouts=rollouts, cap=cap, seed=seed, start=start, level=level, threads=threads)
     futures = [client.submit(_mfpt_part, name, sigmas, r, kw, pure=False) for r in _ranges(rollouts, chunk)]
     steps = np.full((len(sigmas), rollouts), -1, dtype=np.int64)
     fell = np.zeros((len(sigmas), rollouts), dtype=bool)
@@ -225,6 +226,7 @@ def mfpt(
     falls = (fell & done).sum(axis=1)
     est = [ecc.mfpt_estimate(int(k), int(t), level) for k, t in zip(falls, tried)]
     return {
+        "ground": ground,
         "sigma": sigmas,
         "rollouts": done.sum(axis=1).astype(np.int64),
         "falls": falls.astype(np.int64),
@@ -270,6 +272,7 @@ def design_map(
     chunk_rows: int = 1,
     warmup: int = 20,
     mfpt_sigma: Optional[float] = None,
+    mfpt_ground: Literal["slope", "height"] = "slope",
     rollouts: int = 50,
     cap: int = 500,
     seed: int = 1,
@@ -280,7 +283,7 @@ def design_map(
     name = _name(scenario)
     xs = np.asarray(xs, dtype=np.float64)
     ys = np.asarray(ys, dtype=np.float64)
-    kw: dict[str, Any] = dict(warmup=warmup, mfpt_sigma=mfpt_sigma, rollouts=rollouts, cap=cap, seed=seed, threads=threads)
+    kw: dict[str, Any] = dict(warmup=warmup, mfpt_sigma=mfpt_sigma, mfpt_ground=mfpt_ground, rollouts=rollouts, cap=cap, seed=seed, threads=threads)
     futures = [
         client.submit(_design_part, name, x_param, xs, y_param, ys, r, kw, pure=False)
         for r in _ranges(len(ys), chunk_rows)

@@ -7,7 +7,7 @@
 //! and the cost of transport, and — when asked — the MFPT on rough ground of a given roughness
 //! ([`super::terrain`]). Cells without a stable walking gait keep NaN metrics and say why.
 
-use super::terrain::{self, TerrainConfig};
+use super::terrain::{self, Ground, TerrainConfig};
 use super::{invalid, step_config, AnalysisError, Control, Study};
 use crate::poincare::{self, GaitCriteria, MapError, PoincareConfig, SectionPoint};
 use crate::walker::WalkerModel;
@@ -16,7 +16,9 @@ use rayon::prelude::*;
 /// The rough-terrain part of a design map.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MfptAt {
-    /// Slope standard deviation, rad.
+    /// What changes per step.
+    pub ground: Ground,
+    /// Standard deviation of the slope (rad) or the foothold height (m).
     pub sigma: f64,
     /// Rollouts per cell.
     pub rollouts: u32,
@@ -30,6 +32,7 @@ impl MfptAt {
     /// The rough-terrain settings of one cell (one sigma, a 95 % interval).
     pub fn config(&self) -> TerrainConfig {
         TerrainConfig {
+            ground: self.ground,
             sigmas: vec![self.sigma],
             rollouts: self.rollouts,
             cap: self.cap,
@@ -254,7 +257,7 @@ fn cell<S: Study>(
         let mut done = Vec::with_capacity(t.rollouts as usize);
         for i in 0..t.rollouts {
             let mut rng = terrain::rollout_rng(t.seed, idx, i);
-            match terrain::rollout(&s, &x_star, phi0, t.sigma, t.cap, &mut rng, &mut stop) {
+            match terrain::rollout(&s, &x_star, t.ground, phi0, t.sigma, t.cap, &mut rng, &mut stop) {
                 Some(r) => done.push(r),
                 None => return out,
             }

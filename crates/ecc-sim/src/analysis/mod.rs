@@ -69,6 +69,14 @@ pub trait Study: Clone + Send + Sync {
     /// # Errors
     /// [`ParamError`] for a slope out of range.
     fn model_on_slope(&self, phi: f64) -> Result<Self::Model, ParamError>;
+    /// The walker on ground of slope `phi` whose next foothold lies `drop` m below its stance
+    /// foot's surface (vertically).
+    ///
+    /// # Errors
+    /// [`ParamError`] for a slope or drop out of range.
+    fn model_on_ground(&self, phi: f64, drop: f64) -> Result<Self::Model, ParamError> {
+        self.model_on_slope(phi)?.with_ground_drop(drop)
+    }
 }
 
 impl Study for Scenario {

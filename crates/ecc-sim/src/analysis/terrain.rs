@@ -1,12 +1,20 @@
 //! Walking on rough ground: the mean first-passage time (MFPT, in steps) until a fall, by Monte
 //! Carlo over seeded rollouts (Byl & Tedrake's metastable walking).
 //!
-//! **The ground.** Every step is walked on ground of its own slope `phi_n = phi_0 + sigma z_n`
-//! (`phi_0` the scenario's slope, `z_n` standard normal, drawn anew each step): the swing foot
-//! strikes the line of slope `phi_n` through the stance foot. The angles are measured from the
-//! vertical, so the post-impact state carries over unchanged from one step's ground to the next
-//! (only the next heel-strike surface `theta1 + theta2 = 2 phi_n` moves); the state is therefore
-//! stepped as a full state ([`poincare::step_from_state`]), not as a section point of one slope.
+//! **The ground** ([`Ground`]), drawn anew each step with `z_n` standard normal:
+//! - [`Ground::Slope`]: step `n` is walked on ground of its own slope `phi_n = phi_0 + sigma z_n`
+//!   (`phi_0` the scenario's slope, `sigma` in rad): the swing foot strikes the line of slope
+//!   `phi_n` through the stance foot.
+//! - [`Ground::Height`]: step heights. The next foothold lies `d_n = sigma z_n` metres below the
+//!   stance foot's surface (vertically; `d_n < 0` is a step up), on ground of the scenario's
+//!   slope: the swing foot strikes the line of slope `phi_0` through `(0, -d_n)`
+//!   ([`WalkerModel::with_ground_drop`]); that foothold is the next stance foot, and the step
+//!   after it draws its own height from there (the ground's height is a random walk).
+//!
+//! The angles are measured from the vertical, so the post-impact state carries over unchanged
+//! from one step's ground to the next (only the next heel-strike surface moves); the state is
+//! therefore stepped as a full state ([`poincare::step_from_state`]), not as a section point of
+//! one slope.
 //!
 //! **The rollouts.** Each starts on the gait's cycle (its post-impact state on the nominal
 //! slope) and walks until it falls or reaches `cap` steps. Rollout `i` at the `j`-th `sigma`
@@ -26,10 +34,69 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 
+/// What changes from one step to the next.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Ground {
+    /// The slope of each step (sigma in rad).
+    #[default]
+    Slope,
+    /// The height of each foothold below the one before (sigma in m).
+    Height,
+}
+
+impl Ground {
+    /// `slope` or `height`, as the CLI and the tables write it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Ground::Slope => "slope",
+            Ground::Height => "height",
+        }
+    }
+    /// The unit of its sigma.
+    pub fn unit(self) -> &'static str {
+        match self {
+            Ground::Slope => "rad",
+            Ground::Height => "m",
+        }
+    }
+    /// The walker of scenario `s` (slope `phi0`) on the ground of one step, `z` standard normal.
+    ///
+    /// # Errors
+    /// [`ParamError`](ecc_core::error::ParamError) for ground the model refuses (a slope or a
+    /// drop out of range).
+    pub fn model<S: Study>(
+        self,
+        s: &S,
+        phi0: f64,
+        sigma: f64,
+        z: f64,
+    ) -> Result<S::Model, ecc_core::error::ParamError> {
+        match self {
+            Ground::Slope => s.model_on_slope(phi0 + sigma * z),
+            Ground::Height => s.model_on_ground(phi0, sigma * z),
+        }
+    }
+}
+
+impl core::str::FromStr for Ground {
+    type Err = String;
+    fn from_str(v: &str) -> Result<Self, String> {
+        match v {
+            "slope" => Ok(Ground::Slope),
+            "height" => Ok(Ground::Height),
+            other => Err(format!(
+                "`{other}` is not a kind of rough ground (slope or height)"
+            )),
+        }
+    }
+}
+
 /// Settings of the rough-terrain Monte Carlo.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TerrainConfig {
-    /// Standard deviations of the per-step slope, rad.
+    /// What changes per step.
+    pub ground: Ground,
+    /// Standard deviations of the per-step slope (rad) or foothold height (m).
     pub sigmas: Vec<f64>,
     /// Rollouts per sigma.
     pub rollouts: u32,
@@ -85,10 +152,12 @@ pub struct Terrain {
     pub complete: bool,
 }
 
-/// One rollout from `start`: `None` when stopped.
+/// One rollout from `start` on `ground`: `None` when stopped.
+#[allow(clippy::too_many_arguments)]
 pub fn rollout<S: Study>(
     s: &S,
     start: &<S::Model as WalkerModel>::State,
+    ground: Ground,
     phi0: f64,
     sigma: f64,
     cap: u32,
@@ -99,9 +168,9 @@ pub fn rollout<S: Study>(
     let mut x = *start;
     for n in 0..cap {
         let z: f64 = StandardNormal.sample(rng);
-        // A slope the model refuses (beyond its range) is ground the walker cannot stand on:
-        // a fall, not an error of the analysis.
-        let Ok(model) = s.model_on_slope(phi0 + sigma * z) else {
+        // Ground the model refuses (a slope or a step beyond its range) is ground the walker
+        // cannot stand on: a fall, not an error of the analysis.
+        let Ok(model) = ground.model(s, phi0, sigma, z) else {
             return Some(Rollout { steps: n, fell: true });
         };
         match poincare::step_from_state(&model, s.controller(), &cfg, &x, stop) {
@@ -195,6 +264,7 @@ pub fn rollouts<S: Study>(
             let r = rollout(
                 s,
                 start,
+                cfg.ground,
                 phi0,
                 cfg.sigmas[j],
                 cfg.cap,

@@ -16,7 +16,7 @@ use ecc_sim::analysis::bifurcation::{
 };
 use ecc_sim::analysis::design::{self, CellStatus, DesignConfig, MfptAt};
 use ecc_sim::analysis::period::Regime;
-use ecc_sim::analysis::terrain::{self, TerrainConfig};
+use ecc_sim::analysis::terrain::{self, Ground, TerrainConfig};
 use ecc_sim::analysis::{linspace, AnalysisError, Control};
 use ecc_sim::output::{OutputFile, OutputPath};
 use ecc_sim::poincare::{GaitCriteria, PoincareConfig};
@@ -121,7 +121,12 @@ pub struct MfptArgs {
     /// Named scenarios or TOML scenario files, side by side (e.g. `fig3 fig6 fig7 fig9`).
     #[arg(required = true)]
     pub scenarios: Vec<String>,
-    /// Slope standard deviations `A:B` (rad), `--sigmas` values evenly spaced.
+    /// What changes from step to step: `slope` (each step's slope, sigma in rad) or `height`
+    /// (each foothold's height below the one before, sigma in m).
+    #[arg(long, value_name = "KIND", default_value = "slope")]
+    pub ground: Ground,
+    /// Standard deviations `A:B` (rad for `--ground slope`, m for `height`), `--sigmas` values
+    /// evenly spaced.
     #[arg(
         long,
         value_name = "A:B",
@@ -163,9 +168,13 @@ pub struct DesignArgs {
     /// max_abs_u2, zmp_range, cost_of_transport, mfpt.
     #[arg(long, value_name = "NAME", default_value = "speed")]
     pub metric: String,
-    /// Also the MFPT of every gait at this slope roughness (rad).
+    /// Also the MFPT of every gait at this roughness (rad for `--mfpt-ground slope`, m for
+    /// `height`).
     #[arg(long, value_name = "SIGMA")]
     pub mfpt_sigma: Option<f64>,
+    /// What changes from step to step for `--mfpt-sigma`: `slope` or `height`.
+    #[arg(long, value_name = "KIND", default_value = "slope")]
+    pub mfpt_ground: Ground,
     /// Rollouts per cell for `--mfpt-sigma`.
     #[arg(long, value_name = "N", default_value_t = 50)]
     pub rollouts: u32,
@@ -728,6 +737,7 @@ pub(super) fn mfpt(a: &MfptArgs, w: &mut impl Write) -> Result<(), CliError> {
     };
     let outs = outputs(&a.common, &name, "mfpt")?;
     let cfg = TerrainConfig {
+        ground: a.ground,
         sigmas,
         rollouts: a.rollouts,
         cap: a.cap,
@@ -759,12 +769,12 @@ pub(super) fn mfpt(a: &MfptArgs, w: &mut impl Write) -> Result<(), CliError> {
     write_output(&outs.csv, |f| {
         writeln!(
             f,
-            "scenario,sigma,rollouts,falls,steps,mfpt,mfpt_lo,mfpt_hi,max_fall_steps,cap,seed"
+            "scenario,ground,sigma,rollouts,falls,steps,mfpt,mfpt_lo,mfpt_hi,max_fall_steps,cap,seed"
         )?;
         for (sc, t) in &tables {
             for r in &t.rows {
                 csv_text(f, sc)?;
-                f.write_all(b",")?;
+                write!(f, ",{},", a.ground.name())?;
                 num(f, r.sigma)?;
                 write!(f, ",{},{},{},", r.rollouts, r.falls, r.steps)?;
                 num(f, r.mfpt.mean)?;
@@ -798,7 +808,10 @@ pub(super) fn mfpt(a: &MfptArgs, w: &mut impl Write) -> Result<(), CliError> {
                         "mean first-passage time on rough ground ({} rollouts, cap {})",
                         a.rollouts, a.cap
                     ),
-                    "slope standard deviation sigma (rad)",
+                    match a.ground {
+                        Ground::Slope => "slope standard deviation sigma (rad)",
+                        Ground::Height => "step-height standard deviation sigma (m)",
+                    },
                     "MFPT (steps)",
                 ),
                 &series,
@@ -837,7 +850,14 @@ fn mfpt_of<S: CliScenario>(
     let start = s.model().state_from_section(&cycle.points[0]);
     let t = on_threads(a.common.threads, || terrain::mfpt(s, &start, cfg, ctl))?.map_err(analysis_error)?;
     pb.suspend(|| {
-        out!(w, "  slope phi0 = {} rad, cycle of period {}; sigma (rad), falls/rollouts, MFPT (steps) [95 % interval]:", t.phi0, cycle.k);
+        out!(
+            w,
+            "  slope phi0 = {} rad, cycle of period {}; rough {}: sigma ({}), falls/rollouts, MFPT (steps) [95 % interval]:",
+            t.phi0,
+            cycle.k,
+            a.ground.name(),
+            a.ground.unit()
+        );
         for r in &t.rows {
             let fmt = |v: f64| if v.is_finite() { format!("{v:.1}") } else { "inf".into() };
             out!(
@@ -925,6 +945,7 @@ fn design_of<S: CliScenario>(s: &S, a: &DesignArgs, w: &mut impl Write) -> Resul
         poincare: PoincareConfig::default(),
         gait: GaitCriteria::default(),
         mfpt: a.mfpt_sigma.map(|sigma| MfptAt {
+            ground: a.mfpt_ground,
             sigma,
             rollouts: a.rollouts,
             cap: a.cap,

@@ -524,9 +524,11 @@ impl<C: KneedController> KneedHybrid<C> {
         let clearance = k.swing_foot[0] * sp + k.swing_foot[1] * cp;
         let x_g = k.com[0];
         let mut guards = [None; NG];
+        // The straight leg's angle form holds only on the stance foot's surface; with a ground
+        // drop every phase uses the swing foot's depth below the next foothold.
         guards[G_HEEL] = Some(match self.phase {
-            Phase::Compass => x.theta[0] + x.theta[1] - 2.0 * m.params().phi,
-            _ => -clearance,
+            Phase::Compass if m.ground_drop() == 0.0 => x.theta[0] + x.theta[1] - 2.0 * m.params().phi,
+            _ => m.heel_strike_depth(clearance),
         });
         match self.phase {
             Phase::ThreeLinkI => {

@@ -293,6 +293,9 @@ impl WalkerModel for KneedModel {
     fn weight(&self) -> f64 {
         self.total_mass() * self.params().g
     }
+    fn with_ground_drop(self, drop: f64) -> Result<Self, ecc_core::error::ParamError> {
+        KneedModel::with_ground_drop(self, drop)
+    }
     fn detail_start() -> KneeCycle {
         KneeCycle::EMPTY
     }

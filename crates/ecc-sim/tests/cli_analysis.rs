@@ -215,6 +215,48 @@ fn design_map_finds_gaits_and_writes_its_heat_map() {
         "{fig7}"
     );
     assert_eq!(png_size(&dir.join("fig7-design.png")), (900, 600));
+
+    // With the MFPT on step heights: the summary says on what ground, every stable gait has its
+    // MFPT (fig7 at sigma = 2 mm walks tens of steps, so some rollouts fall within 60).
+    let o = ecc_sim(
+        &dir,
+        &[
+            "design-map",
+            "fig7",
+            "--x",
+            "lambda=0.25:0.34",
+            "--y",
+            "mu=8:10",
+            "--cells",
+            "2",
+            "--metric",
+            "mfpt",
+            "--mfpt-sigma",
+            "0.002",
+            "--mfpt-ground",
+            "height",
+            "--rollouts",
+            "8",
+            "--cap",
+            "60",
+            "--csv",
+            "h.csv",
+            "--no-png",
+        ],
+    );
+    let out = text(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{out}{}", text(&o.stderr));
+    assert!(
+        out.contains(
+            "mfpt:       rough height sigma = 0.002 m, 8 rollouts of at most 60 steps per gait, seed 1"
+        ),
+        "{out}"
+    );
+    let csv = std::fs::read_to_string(dir.join("h.csv")).unwrap();
+    for l in csv.lines().skip(1).filter(|l| l.contains(",gait,")) {
+        let mfpt: f64 = l.split(',').nth(12).unwrap().parse().unwrap();
+        assert!(mfpt.is_finite() && mfpt > 1.0, "{l}");
+    }
 }
 
 #[test]
@@ -283,6 +325,31 @@ fn bad_input_is_one_error_line_and_nothing_written() {
         assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
         assert!(
             err.starts_with("error: ") && err.contains(needle),
+            "{args:?}: {err}"
+        );
+        assert_eq!(files_in(&dir), ["adir"], "{args:?}");
+    }
+    // An unknown kind of ground is refused by the argument parser, with the kinds it knows.
+    for args in [
+        vec!["mfpt", g.as_str(), "--ground", "gravel"],
+        vec![
+            "design-map",
+            "fig7",
+            "--x",
+            "lambda=0.2:0.3",
+            "--y",
+            "mu=1:2",
+            "--mfpt-sigma",
+            "0.01",
+            "--mfpt-ground",
+            "ice",
+        ],
+    ] {
+        let o = ecc_sim(&dir, &args);
+        let err = text(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.starts_with("error: ") && err.contains("ground") && err.contains("(slope or height)"),
             "{args:?}: {err}"
         );
         assert_eq!(files_in(&dir), ["adir"], "{args:?}");

@@ -971,6 +971,19 @@ fn design_of<S: CliScenario>(s: &S, a: &DesignArgs, w: &mut impl Write) -> Resul
         a.cells,
         a.cells
     );
+    if let Some(t) = &cfg.mfpt {
+        // The CSV's `mfpt` column does not say on what ground: the run's summary does.
+        out!(
+            w,
+            "mfpt:       rough {} sigma = {} {}, {} rollouts of at most {} steps per gait, seed {}",
+            t.ground.name(),
+            t.sigma,
+            t.ground.unit(),
+            t.rollouts,
+            t.cap,
+            t.seed
+        );
+    }
     out!(
         w,
         "cells:      stable gait {}, unstable {}, not walking {}, no fixed point {}, invalid {}, not computed {}",

@@ -221,6 +221,128 @@ fn a_short_run_prints_a_json_summary() {
     assert!(v["ticks"].as_u64().unwrap() > 1000, "{v}");
     assert!(v["steps"].as_u64().unwrap() >= 2, "{v}");
     assert!(v["compute"]["p50_us"].as_f64().unwrap() > 0.0);
+    // stderr is a pipe here: no status line.
+    assert!(!err.contains("\x1b[2K") && !err.contains("wake p99"), "{err:?}");
+}
+
+/// Runs the controller with stderr on a real pseudo-terminal (stdout a pipe): what it drew there
+/// and what it printed.
+fn run_on_a_terminal(args: &[&str]) -> (i32, String, String) {
+    run_on_a_terminal_held(args, None)
+}
+
+/// As [`run_on_a_terminal`], the terminal's output suspended (as Ctrl-S does) for the first
+/// `held` of the run.
+fn run_on_a_terminal_held(args: &[&str], held: Option<std::time::Duration>) -> (i32, String, String) {
+    use std::io::Read as _;
+    use std::os::fd::AsRawFd as _;
+    let pty = ecc_hw::pty::Pty::open().unwrap();
+    let slave = std::fs::OpenOptions::new().write(true).open(pty.path()).unwrap();
+    let flow = slave.try_clone().unwrap();
+    let resume = held.map(|d| {
+        // SAFETY: tcflow on an open terminal descriptor we own.
+        assert_eq!(unsafe { libc::tcflow(flow.as_raw_fd(), libc::TCOOFF) }, 0);
+        std::thread::spawn(move || {
+            std::thread::sleep(d);
+            // SAFETY: as above.
+            assert_eq!(unsafe { libc::tcflow(flow.as_raw_fd(), libc::TCOON) }, 0);
+        })
+    });
+    let mut master = pty.try_clone_master().unwrap();
+    // The terminal's reader: until every slave handle is closed (the master then reads EIO).
+    let reader = std::thread::spawn(move || {
+        let (mut all, mut chunk) = (Vec::new(), [0u8; 4096]);
+        while let Ok(n @ 1..) = master.read(&mut chunk) {
+            all.extend_from_slice(&chunk[..n]);
+        }
+        all
+    });
+    let mut cmd = controller();
+    cmd.args(args).stderr(slave);
+    let out = cmd.output().unwrap();
+    drop(cmd);
+    if let Some(r) = resume {
+        r.join().unwrap();
+    }
+    drop(pty);
+    let drawn = reader.join().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&drawn).into_owned(),
+    )
+}
+
+/// Issue 17, item 1: on a terminal the run redraws one status line on stderr a few times a
+/// second — time, steps, speed, energy, ZMP margin, wake-up p99, faults — and erases it before
+/// the summary; `--no-status` draws none.
+#[test]
+fn a_terminal_gets_a_live_status_line() {
+    let (code, out, drawn) = run_on_a_terminal(&["--duration", "2", "--no-log"]);
+    assert_eq!(code, 0, "{drawn}");
+    assert!(out.contains("stopped       duration reached"), "{out}");
+    let lines: Vec<&str> = drawn.split("\r\x1b[2K").filter(|l| l.starts_with("t ")).collect();
+    // Every 250 ms of a 2 s walk; a starved status thread may draw fewer, never none.
+    assert!(lines.len() >= 2, "{drawn:?}");
+    let field = |l: &str, pre: &str, post: &str| -> f64 {
+        let rest = &l[l.find(pre).unwrap_or_else(|| panic!("{pre} in {l:?}")) + pre.len()..];
+        rest[..rest.find(post).unwrap()].trim().parse().unwrap()
+    };
+    let (mut t_prev, mut faults_prev) = (-1.0, 0.0);
+    for l in &lines {
+        for part in [
+            " steps | ",
+            " m/s | E ",
+            " J | ZMP margin ",
+            " mm | wake p99 ",
+            " µs | fault ticks ",
+        ] {
+            assert!(l.contains(part), "{part:?} in {l:?}");
+        }
+        let t = field(l, "t ", "/2 s");
+        assert!(t > t_prev && t <= 2.0, "{l:?}");
+        t_prev = t;
+        // Ticks with any fault so far (a stale joint counts: the virtual robot's bus misses
+        // replies now and then, as a real one does).
+        let faults: f64 = l[l.rfind("fault ticks ").unwrap() + 12..].trim().parse().unwrap();
+        assert!(faults >= faults_prev, "{l:?}");
+        faults_prev = faults;
+        assert!(field(l, "| E ", " J").is_finite(), "{l:?}");
+        assert!(field(l, "wake p99 ", " µs") >= 0.0, "{l:?}");
+    }
+    // The last line has the walk under way, and the line is erased at the end.
+    assert!(field(lines[lines.len() - 1], " | ", " steps") >= 1.0, "{lines:?}");
+    assert!(drawn.ends_with("\r\x1b[2K"), "{drawn:?}");
+
+    let (code, _, drawn) = run_on_a_terminal(&["--duration", "1", "--no-log", "--no-status"]);
+    assert_eq!(code, 0, "{drawn}");
+    assert!(!drawn.contains("wake p99"), "{drawn:?}");
+}
+
+/// A terminal whose output is held (Ctrl-S) for longer than the walk blocks the status thread's
+/// writes; the loop does not wait for it: the walk runs its duration, the records the status
+/// thread could not take are counted and reported once the terminal takes output again.
+#[test]
+fn a_held_terminal_costs_redraws_not_ticks() {
+    let (code, out, drawn) = run_on_a_terminal_held(
+        &["--duration", "2", "--no-log", "--json"],
+        Some(std::time::Duration::from_secs(4)),
+    );
+    assert_eq!(code, 0, "{drawn}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(v["stop"], "duration reached", "{v}");
+    // Every deadline of the 2 s was a tick (or a counted skip).
+    let (ticks, skipped) = (v["ticks"].as_u64().unwrap(), v["skipped"].as_u64().unwrap());
+    assert!(ticks + skipped >= 1999, "{v}");
+    let missed = drawn
+        .split("the status line missed ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse::<u64>().ok())
+        .unwrap_or_else(|| panic!("no missed-records note in {drawn:?}"));
+    // The channel holds 256 records; the rest of the 2000 were dropped.
+    println!("held terminal: {missed} of {ticks} records missed by the status line");
+    assert!(missed >= 1000, "{drawn:?}");
 }
 
 /// Issue 13, item 1: real-time is asked for by default and a refusal is not an error. The

@@ -77,6 +77,8 @@ pub struct TickRecord {
     pub period_us: f64,
     /// Read + update + write time of this tick, µs.
     pub compute_us: f64,
+    /// This tick's wake-up latency (wake-up − deadline, cyclictest's measure), ns.
+    pub wake_ns: u64,
     /// Deadlines skipped before this tick.
     pub skipped: u64,
     /// Distance walked so far (sum of detected step lengths), m.
@@ -482,6 +484,7 @@ pub fn run_with_link<A: Actuators>(
             fresh,
             period_us: tick.period_ns as f64 * 1e-3,
             compute_us: (t1 - t0) as f64 * 1e-3,
+            wake_ns: tick.late_ns,
             skipped: tick.skipped,
             distance: walker.distance(),
             faults: tf,

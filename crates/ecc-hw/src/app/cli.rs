@@ -58,6 +58,9 @@ pub struct Cli {
     /// Print the summary as JSON instead of text.
     #[arg(long)]
     pub json: bool,
+    /// No live status line on stderr (it is drawn only when stderr is a terminal anyway).
+    #[arg(long)]
+    pub no_status: bool,
 }
 
 impl AppConfig {

@@ -1,7 +1,8 @@
 //! `ecc-controller`: the paper's experiment as a program (the project's main job).
 //!
 //! With no arguments it walks the in-process virtual robot (10 % model mismatch) for 20 s, prints
-//! a summary and writes `ecc-controller.mcap` in the current directory. With hardware:
+//! a summary and writes `ecc-controller.mcap` in the current directory; on a terminal a live
+//! status line is redrawn on stderr meanwhile (`status`, off with `--no-status`). With hardware:
 //! `--port /dev/ttyACM0` (an SLCAN adapter), `--bus dynamixel --port /dev/ttyUSB0 --baud 4000000`
 //! (X-series servos in current mode) or `--can can0` (SocketCAN, feature `socketcan`), motor ids
 //! and ranges from `--config file.toml`.
@@ -71,10 +72,11 @@
 mod cli;
 mod config;
 mod error;
+mod status;
 mod summary;
 mod wiring;
 
-use std::io::Write as _;
+use std::io::{IsTerminal as _, Write as _};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, AtomicUsize};
 use std::sync::Arc;
@@ -112,7 +114,7 @@ pub struct Outcome {
 /// [`SetupError`] for a bad configuration or a device that cannot be opened; no motor has been
 /// enabled then.
 pub fn execute(cfg: &AppConfig, stop: Arc<AtomicBool>) -> Result<Outcome, SetupError> {
-    wiring::run(cfg.plan()?, &stop, None)
+    wiring::run(cfg.plan()?, &stop, None, false)
 }
 
 /// `ecc-controller`'s `main`.
@@ -130,6 +132,8 @@ pub fn main() -> ExitCode {
         None => AppConfig::default(),
     };
     cfg.apply(&cli);
+    // The live status line on a terminal only: a log file or a pipe gets the summary alone.
+    let status = !cli.no_status && std::io::stderr().is_terminal();
     let stop = Arc::new(AtomicBool::new(false));
     // Which signal it was, so that SIGTERM is not reported as Ctrl-C.
     let signal = Arc::new(AtomicUsize::new(0));
@@ -143,7 +147,7 @@ pub fn main() -> ExitCode {
     }
     let out = match cfg
         .plan()
-        .and_then(|plan| wiring::run(plan, &stop, Some(&signal)))
+        .and_then(|plan| wiring::run(plan, &stop, Some(&signal), status))
     {
         Ok(o) => o,
         Err(e) => {

@@ -14,10 +14,11 @@ use crate::virtual_robot::{VirtualRobot, VirtualRobotConfig, TRUTH_EVERY};
 
 use super::config::{BusPlan, Plan, VirtualDrivers};
 use super::error::SetupError;
+use super::status::{StatusContext, StatusLine};
 use super::Outcome;
 
 /// Runs a plan. `signal`, when given, holds the number of the signal that set `stop` (0 for
-/// none), so that the report names it.
+/// none), so that the report names it. `status`: draw the live status line on stderr.
 ///
 /// # Errors
 /// A device that cannot be opened; no motor has been enabled then.
@@ -25,6 +26,7 @@ pub(super) fn run(
     plan: Plan,
     stop: &AtomicBool,
     signal: Option<&AtomicUsize>,
+    status: bool,
 ) -> Result<Outcome, SetupError> {
     let Plan {
         mut walker,
@@ -77,9 +79,30 @@ pub(super) fn run(
             Some(path) => Some(LogThread::spawn_with(path, meta, model, scene)?),
             None => None,
         };
+        // The status line only once the bus is open and the run starts; a thread that cannot
+        // start costs the line, not the run.
+        let status = if status {
+            let ctx = StatusContext {
+                model,
+                sole: w.sole,
+                duration,
+            };
+            match StatusLine::spawn(ctx, Box::new(std::io::stderr())) {
+                Ok(s) => Some(s),
+                Err(e) => {
+                    eprintln!("ecc-controller: warning: no status line ({e})");
+                    None
+                }
+            }
+        } else {
+            None
+        };
         let mut send = |r: &_| {
             if let Some(l) = &log {
                 l.send(r);
+            }
+            if let Some(s) = &status {
+                s.send(r);
             }
         };
         let report = match act {
@@ -109,6 +132,16 @@ pub(super) fn run(
                 &mut |a: &MitActuators<_>| a.stats().malformed,
             ),
         };
+        // The line is erased before anything else is printed.
+        if let Some(s) = status {
+            let dropped = s.finish();
+            if dropped > 0 {
+                eprintln!(
+                    "ecc-controller: the status line missed {dropped} of the loop's records (the terminal \
+                     was slow to take its redraws; the loop did not wait)"
+                );
+            }
+        }
         let mut report = report;
         report.stop_signal = signal.and_then(|s| signal_name(s.load(Ordering::SeqCst)));
         let log = log.map(|l| l.finish(&report).map_err(|e| e.to_string()));

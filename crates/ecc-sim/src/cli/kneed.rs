@@ -74,6 +74,7 @@ impl<W: Write> RunObserver<KneedModel> for Streams<'_, W> {
         if let Some(log) = &mut self.log {
             log.step(s);
         }
+        self.bar.step(s.t_start + s.period, s.length);
         let (table, sc) = (&mut *self.table, self.sc);
         match self.bar.suspend(|| kneed::write_run_step(table, sc, s)) {
             Ok(()) => Flow::Continue,

@@ -95,6 +95,9 @@ pub struct SimProgress {
     pb: ProgressBar,
     enabled: bool,
     started: Instant,
+    message: String,
+    /// Steps completed and their summed length, m (for the message's steps and speed).
+    walked: std::cell::Cell<(u32, f64)>,
 }
 
 impl SimProgress {
@@ -111,11 +114,26 @@ impl SimProgress {
             .unwrap_or_else(|_| ProgressStyle::default_bar())
             .progress_chars("=> ");
         pb.set_style(style);
-        pb.set_message(message);
+        pb.set_message(message.clone());
         Self {
             pb,
             enabled,
             started: Instant::now(),
+            message,
+            walked: std::cell::Cell::new((0, 0.0)),
+        }
+    }
+
+    /// A step of `length` m completed at simulated time `t_end`: the message shows the steps so
+    /// far and the mean speed.
+    pub fn step(&self, t_end: f64, length: f64) {
+        let (n, d) = self.walked.get();
+        let (n, d) = (n + 1, d + length);
+        self.walked.set((n, d));
+        if self.enabled {
+            let speed = if t_end > 0.0 { d / t_end } else { 0.0 };
+            self.pb
+                .set_message(format!("{}: {n} steps, {speed:.3} m/s", self.message));
         }
     }
 

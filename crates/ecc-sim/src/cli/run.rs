@@ -124,6 +124,7 @@ impl<W: Write> RunObserver for Streams<'_, W> {
         if let Some(log) = &mut self.log {
             log.stream_step(s);
         }
+        self.bar.step(s.t_start + s.period, s.length);
         let (table, model) = (&mut *self.table, &self.model);
         self.bar.suspend(|| print_step_row(table, model, s));
         self.last_step = Some(*s);

@@ -129,11 +129,12 @@ fn driver_walks_the_virtual_servos_over_a_pty() {
         "SYNC_WRITE + SYNC_READ round trip at 4 Mbaud over the pty ({answered}/{ticks} ticks complete): \
          p50 {p50:.0} us, p99 {p99:.0} us, max {max:.0} us; bus model 258 us; stats {s:?}"
     );
-    // The wire model alone is 258 us; the pty and three threads add scheduling latency, which
-    // on a loaded 2-core machine pushes some ticks past 1 ms. Loose bounds: this is a
-    // faithfulness test, not a benchmark.
+    // The wire model alone is 258 us: no reply may come sooner (the stand-in is never faster
+    // than the bus it stands for). The pty and three threads add scheduling latency on top,
+    // as much as the machine's load makes it (seen: p50 1.7 ms beside a compile on 2 cores),
+    // so only the floor is asserted: this is a faithfulness test, not a benchmark.
     assert!(answered * 2 >= ticks, "{answered} of {ticks}");
-    assert!((250.0..900.0).contains(&p50), "{p50}");
+    assert!(p50 >= 250.0, "{p50}");
 
     act.disable().unwrap();
     assert_eq!(vr.truth().enabled, [false; 3]);

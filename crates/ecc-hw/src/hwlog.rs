@@ -43,7 +43,9 @@ use std::thread::JoinHandle;
 
 use ecc_core::contact::contact;
 use ecc_core::model::compass::CompassModel;
-use ecc_sim::log::{write_log, Feet, FigureStyle, LogError, LogMeta, LogOptions, McapLogger, SampleRecord};
+use ecc_sim::log::{
+    write_log, Feet, FigureStyle, LogError, LogMeta, LogOptions, McapLogger, SampleRecord, Tee,
+};
 use ecc_sim::output::OutputPath;
 use serde_json::json;
 
@@ -58,13 +60,27 @@ pub const ROBOT_TRUTH_ENTITY: &str = "robot_truth";
 /// Draw the `robot_truth` figure on every n-th truth sample (20 ms at the tap's 10 ms).
 const TRUTH_FIGURE_EVERY: u64 = 2;
 
-/// What the log knows of the feet, for the `/walker` scene and `/virtual_robot`.
-#[derive(Debug, Default)]
+/// What the log knows of the feet, for the `/walker` scene and `/virtual_robot`, and where else
+/// its messages go.
+#[derive(Default)]
 pub struct LogScene {
     /// The walker's sole: the feet of the controller's own figure.
     pub sole: SoleConfig,
     /// On the virtual robot: its truth tap.
     pub truth: Option<TruthTap>,
+    /// The live view: every message of the log, handed over as it is written, on this thread
+    /// ([`ecc_sim::log::live`]).
+    pub live: Option<Box<dyn Tee>>,
+}
+
+impl std::fmt::Debug for LogScene {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LogScene")
+            .field("sole", &self.sole)
+            .field("truth", &self.truth)
+            .field("live", &self.live.is_some())
+            .finish()
+    }
 }
 
 /// The virtual robot's truth tap as the log reads it.
@@ -185,7 +201,11 @@ impl LogThread {
             // The file is opened here, not before the thread: a FIFO waits for its reader, which
             // must not hold up the loop.
             .spawn(move || {
+                let mut scene = scene;
                 write_log(&out, &meta, Some(&model), opts, |log| {
+                    if let Some(tee) = scene.live.take() {
+                        log.set_tee(tee);
+                    }
                     drain(log, &model, rx, scene)
                 })
             })

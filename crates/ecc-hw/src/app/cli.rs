@@ -61,6 +61,10 @@ pub struct Cli {
     /// No live status line on stderr (it is drawn only when stderr is a terminal anyway).
     #[arg(long)]
     pub no_status: bool,
+    /// Serve the log's channels live to Foxglove (Open connection -> Foxglove WebSocket) on
+    /// ADDR, HOST:PORT (default 127.0.0.1:8765; port 0 picks a free one).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub live: Option<String>,
 }
 
 impl AppConfig {

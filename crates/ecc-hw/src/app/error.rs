@@ -52,6 +52,9 @@ pub enum SetupError {
     /// The log could not be started.
     #[error("log: {0}")]
     Log(#[from] ecc_sim::log::LogError),
+    /// The live view's address could not be served.
+    #[error(transparent)]
+    Live(#[from] ecc_sim::log::live::LiveError),
 }
 
 pub(crate) fn err(msg: impl Into<String>) -> SetupError {

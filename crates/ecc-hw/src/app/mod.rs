@@ -2,7 +2,9 @@
 //!
 //! With no arguments it walks the in-process virtual robot (10 % model mismatch) for 20 s, prints
 //! a summary and writes `ecc-controller.mcap` in the current directory; on a terminal a live
-//! status line is redrawn on stderr meanwhile (`status`, off with `--no-status`). With hardware:
+//! status line is redrawn on stderr meanwhile (`status`, off with `--no-status`). With
+//! `--live [ADDR]` the log's channels are also served to Foxglove over WebSocket while the run
+//! goes on ([`ecc_sim::log::live`], a tee on the log's thread: the loop never waits for a viewer). With hardware:
 //! `--port /dev/ttyACM0` (an SLCAN adapter), `--bus dynamixel --port /dev/ttyUSB0 --baud 4000000`
 //! (X-series servos in current mode) or `--can can0` (SocketCAN, feature `socketcan`), motor ids
 //! and ranges from `--config file.toml`.
@@ -114,7 +116,7 @@ pub struct Outcome {
 /// [`SetupError`] for a bad configuration or a device that cannot be opened; no motor has been
 /// enabled then.
 pub fn execute(cfg: &AppConfig, stop: Arc<AtomicBool>) -> Result<Outcome, SetupError> {
-    wiring::run(cfg.plan()?, &stop, None, false)
+    wiring::run(cfg.plan()?, &stop, None, false, None)
 }
 
 /// `ecc-controller`'s `main`.
@@ -147,7 +149,7 @@ pub fn main() -> ExitCode {
     }
     let out = match cfg
         .plan()
-        .and_then(|plan| wiring::run(plan, &stop, Some(&signal), status))
+        .and_then(|plan| wiring::run(plan, &stop, Some(&signal), status, cli.live.as_deref()))
     {
         Ok(o) => o,
         Err(e) => {

@@ -3,6 +3,7 @@
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
+use ecc_sim::log::live::{LiveRates, LiveServer};
 use ecc_sim::log::LogMeta;
 
 use crate::driver::dynamixel::DynamixelActuators;
@@ -18,15 +19,18 @@ use super::status::{StatusContext, StatusLine};
 use super::Outcome;
 
 /// Runs a plan. `signal`, when given, holds the number of the signal that set `stop` (0 for
-/// none), so that the report names it. `status`: draw the live status line on stderr.
+/// none), so that the report names it. `status`: draw the live status line on stderr. `live`:
+/// serve the log's channels to Foxglove on this address (`HOST:PORT`) while the run goes on.
 ///
 /// # Errors
-/// A device that cannot be opened; no motor has been enabled then.
+/// A device that cannot be opened or a live-view address that cannot be served; no motor has
+/// been enabled then.
 pub(super) fn run(
     plan: Plan,
     stop: &AtomicBool,
     signal: Option<&AtomicUsize>,
     status: bool,
+    live: Option<&str>,
 ) -> Result<Outcome, SetupError> {
     let Plan {
         mut walker,
@@ -38,6 +42,25 @@ pub(super) fn run(
         duration,
     } = plan;
     let w = &walker_config;
+    // The live view is bound before any device opens: an address in use stops the run before
+    // a motor is enabled. It serves the log's own messages, so it needs a log: without a file,
+    // the log is written to /dev/null.
+    let mut live = match live {
+        Some(addr) => {
+            let server = LiveServer::start(addr, "ecc-controller", LiveRates::default())?;
+            eprintln!(
+                "ecc-controller: live view on ws://{}:{} (Foxglove: Open connection -> Foxglove WebSocket)",
+                addr.rsplit_once(':').map_or(addr, |(h, _)| h),
+                server.port()
+            );
+            Some(server)
+        }
+        None => None,
+    };
+    let log = match (&log, &live) {
+        (None, Some(_)) => Some(std::path::PathBuf::from("/dev/null")),
+        _ => log,
+    };
     // The gains as the walker holds them, under their gain-table names (as in scenario files).
     let ctrl = *walker.controller();
     // The walker's sole and torque limits; on the virtual robot its feet too.
@@ -74,6 +97,7 @@ pub(super) fn run(
         let scene = LogScene {
             sole: w.sole,
             truth: truth.map(|(_, tap)| tap),
+            live: live.as_ref().map(|l| l.tee(None, || false)),
         };
         let log = match &log {
             Some(path) => Some(LogThread::spawn_with(path, meta, model, scene)?),
@@ -145,6 +169,9 @@ pub(super) fn run(
         let mut report = report;
         report.stop_signal = signal.and_then(|s| signal_name(s.load(Ordering::SeqCst)));
         let log = log.map(|l| l.finish(&report).map_err(|e| e.to_string()));
+        if let Some(l) = live.take() {
+            l.stop();
+        }
         Ok(Outcome {
             report,
             log,

@@ -98,15 +98,14 @@ impl<W: Write> RunObserver<KneedModel> for Streams<'_, W> {
 /// Bad options or outputs, an invalid configuration, a failed write, an interrupt.
 pub fn run(a: &RunArgs, w: &mut impl Write, mut sc: KneedScenario) -> Result<(), CliError> {
     super::run::configure_sim(a, &mut sc.sim)?;
-    let log_path = (!a.no_log).then(|| {
-        a.out
-            .clone()
-            .unwrap_or_else(|| PathBuf::from(format!("{}.mcap", sc.name)))
-    });
     // Decide the outputs first, so a bad path fails before a long run.
-    let log_out = log_path.as_deref().map(check_output).transpose()?;
+    let log_out = super::run::log_path(a, &sc.name)
+        .as_deref()
+        .map(check_output)
+        .transpose()?;
     let csv_out = a.csv.as_deref().map(check_output).transpose()?;
     check_distinct_outputs(&[(log_out.as_ref(), "--out"), (csv_out.as_ref(), "--csv")])?;
+    let live = super::run::live_server(a)?;
 
     kneed::write_run_header(w, &sc).map_err(stdout_error)?;
     // Open the outputs (a FIFO waits here for its reader; Ctrl-C ends the wait).
@@ -114,7 +113,11 @@ pub fn run(a: &RunArgs, w: &mut impl Write, mut sc: KneedScenario) -> Result<(),
     let log = match &log_out {
         Some(o) => {
             let f = o.create_interruptible(&mut interrupt::interrupted)?;
-            Some(KneedLog::on_output(f, &sc, opts)?)
+            let mut log = KneedLog::on_output(f, &sc, opts)?;
+            if let Some(l) = &live {
+                log.set_tee(l.tee(Some(a.speed), interrupt::interrupted));
+            }
+            Some(log)
         }
         None => None,
     };
@@ -182,7 +185,12 @@ pub fn run(a: &RunArgs, w: &mut impl Write, mut sc: KneedScenario) -> Result<(),
     if let (Some(mut log), Some(o)) = (log, &log_out) {
         log.end(&end)?;
         log.finish()?.commit()?;
-        writeln!(w, "wrote log {}", o.path().display()).map_err(stdout_error)?;
+        if !a.no_log {
+            writeln!(w, "wrote log {}", o.path().display()).map_err(stdout_error)?;
+        }
+    }
+    if let Some(l) = live {
+        l.stop();
     }
     if let (Some(f), Some(o)) = (csv, &csv_out) {
         f.commit()?;

@@ -111,6 +111,20 @@ pub struct RunArgs {
     /// No progress indicator (it is also hidden when stderr is not a terminal).
     #[arg(long, short)]
     pub quiet: bool,
+    /// Play the run live to Foxglove (Open connection -> Foxglove WebSocket) on ADDR, HOST:PORT
+    /// (default 127.0.0.1:8765; port 0 picks a free one): the log's channels, in real time or
+    /// at `--speed`.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub live: Option<String>,
+    /// With `--live`: simulated seconds per second of wall time (default 1, real time).
+    #[arg(
+        long,
+        value_name = "X",
+        default_value_t = 1.0,
+        requires = "live",
+        allow_negative_numbers = true
+    )]
+    pub speed: f64,
 }
 
 /// Settings of the Poincaré analysis shared by `fixed-point` and `sweep`.

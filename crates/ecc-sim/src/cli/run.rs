@@ -1,10 +1,12 @@
 //! `ecc-sim run`: simulate a scenario, print the per-step table and the outcome, write the MCAP
 //! log and optionally the time series as CSV.
 
+use super::limit_cycle::option_error;
 use super::output::{cell, check_distinct_outputs, check_output, fmt_float, progress_enabled, SimProgress};
 use super::{interrupt, load_any, out, CliError, RunArgs};
 use ecc_core::control::AnyController;
 use ecc_core::model::compass::CompassModel;
+use ecc_sim::log::live::{LiveRates, LiveServer};
 use ecc_sim::log::{LogMeta, LogOptions, McapLogger, SampleRecord};
 use ecc_sim::output::{OutputFile, OutputKind, OutputPath};
 use ecc_sim::record::{CsvRow, StepEvent, StepSummary};
@@ -52,10 +54,10 @@ pub(super) fn configure_sim(a: &RunArgs, sim: &mut SimConfig) -> Result<(), CliE
     if let Some(h) = a.h {
         sim.h = h;
     }
-    if sim.record_every == 0 && (!a.no_log || a.csv.is_some()) {
+    if sim.record_every == 0 && (!a.no_log || a.csv.is_some() || a.live.is_some()) {
         sim.record_every = 1;
     }
-    if a.no_log && a.csv.is_none() {
+    if a.no_log && a.csv.is_none() && a.live.is_none() {
         // Nothing consumes the time series: the per-step summaries do not need it.
         sim.record_every = 0;
     }
@@ -140,6 +142,43 @@ impl<W: Write> RunObserver for Streams<'_, W> {
     }
 }
 
+/// `--live`: the server, started before the run, so that an address that cannot be served is an
+/// error naming `--live` before anything is simulated or written.
+pub(super) fn live_server(a: &RunArgs) -> Result<Option<LiveServer>, CliError> {
+    if !(a.speed.is_finite() && a.speed > 0.0) {
+        return Err(option_error(
+            "--speed",
+            "a positive number of simulated seconds per second",
+        ));
+    }
+    let Some(addr) = &a.live else {
+        return Ok(None);
+    };
+    let s = LiveServer::start(addr, "ecc-sim", LiveRates::default())
+        .map_err(|e| option_error("--live", e.to_string()))?;
+    eprintln!(
+        "ecc-sim: live view on ws://{}:{}, {} s simulated per second (Foxglove: Open connection -> Foxglove WebSocket)",
+        addr.rsplit_once(':').map_or(addr.as_str(), |(h, _)| h),
+        s.port(),
+        a.speed
+    );
+    Ok(Some(s))
+}
+
+/// The log's path: `--out`, the scenario's name, or with `--no-log --live` the null device (the
+/// live view serves the log's messages; nothing is kept).
+pub(super) fn log_path(a: &RunArgs, name: &str) -> Option<PathBuf> {
+    match (a.no_log, &a.live) {
+        (true, None) => None,
+        (true, Some(_)) => Some(PathBuf::from("/dev/null")),
+        (false, _) => Some(
+            a.out
+                .clone()
+                .unwrap_or_else(|| PathBuf::from(format!("{}.mcap", file_stem_of(name)))),
+        ),
+    }
+}
+
 /// `ecc-sim run`.
 pub fn run(a: &RunArgs, w: &mut impl Write) -> Result<(), CliError> {
     let mut sc = match load_any(&a.scenario)? {
@@ -147,19 +186,11 @@ pub fn run(a: &RunArgs, w: &mut impl Write) -> Result<(), CliError> {
         AnyScenario::Compass(sc) => sc,
     };
     configure_sim(a, &mut sc.sim)?;
-    let log_path: Option<PathBuf> = if a.no_log {
-        None
-    } else {
-        Some(
-            a.out
-                .clone()
-                .unwrap_or_else(|| PathBuf::from(format!("{}.mcap", file_stem_of(&sc.name)))),
-        )
-    };
     // Decide the outputs first, so a bad path fails before a long run.
-    let log_out = log_path.as_deref().map(check_output).transpose()?;
+    let log_out = log_path(a, &sc.name).as_deref().map(check_output).transpose()?;
     let csv_out = a.csv.as_deref().map(check_output).transpose()?;
     check_distinct_outputs(&[(log_out.as_ref(), "--out"), (csv_out.as_ref(), "--csv")])?;
+    let live = live_server(a)?;
 
     print_header(w, &sc);
     print_steps_header(w);
@@ -167,12 +198,11 @@ pub fn run(a: &RunArgs, w: &mut impl Write) -> Result<(), CliError> {
     let log = match &log_out {
         Some(o) => {
             let f = o.create_interruptible(&mut interrupt::interrupted)?;
-            Some(McapLogger::on_output(
-                f,
-                &log_meta(&sc),
-                Some(&sc.model),
-                LogOptions::default(),
-            )?)
+            let mut log = McapLogger::on_output(f, &log_meta(&sc), Some(&sc.model), LogOptions::default())?;
+            if let Some(l) = &live {
+                log.set_tee(l.tee(Some(a.speed), interrupt::interrupted));
+            }
+            Some(log)
         }
         None => None,
     };
@@ -241,7 +271,12 @@ pub fn run(a: &RunArgs, w: &mut impl Write) -> Result<(), CliError> {
         log.stream_end(end.t_final, &end.outcome, &end.x_final, end.rk4_steps)?;
         log.write_metadata("ecc.result", &[("outcome".to_owned(), end.outcome.to_string())])?;
         log.finish()?.commit()?;
-        out!(w, "wrote log {}", o.path().display());
+        if !a.no_log {
+            out!(w, "wrote log {}", o.path().display());
+        }
+    }
+    if let Some(l) = live {
+        l.stop();
     }
     if let (Some(f), Some(o)) = (csv, &csv_out) {
         f.commit()?;

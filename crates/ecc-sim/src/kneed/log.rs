@@ -207,6 +207,11 @@ impl KneedLog<OutputFile> {
 }
 
 impl<W: Write + Seek> KneedLog<W> {
+    /// Sends every message from now on to `tee` as well ([`McapLogger::set_tee`]).
+    pub fn set_tee(&mut self, tee: Box<dyn crate::log::Tee>) {
+        self.log.set_tee(tee);
+    }
+
     /// Streams a run of `sc` into `log` (made with [`log_meta`], no compass model, the same
     /// `opts`): registers the stick figure's channel.
     ///

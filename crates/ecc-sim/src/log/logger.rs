@@ -208,6 +208,22 @@ struct Chan {
     seq: u32,
 }
 
+/// A second destination for every message a logger writes — a live view
+/// ([`crate::log::live`]): told of each channel as the log adds it, then handed each message's
+/// bytes and log time as they are written, so that what it serves is the file's content, byte
+/// for byte. It runs on the logger's thread, never on a real-time one.
+pub trait Tee: Send {
+    /// Channel `id` of the log carries `topic`, JSON messages of the JSON Schema `schema`
+    /// named `schema_name`.
+    fn channel(&mut self, id: u16, topic: &str, schema_name: &str, schema: &str);
+    /// A message on channel `id` at `log_time_ns`.
+    fn message(&mut self, id: u16, log_time_ns: u64, data: &[u8]);
+}
+
+/// The channels a log has added, for a tee that comes later ([`McapLogger::set_tee`]).
+#[derive(Debug, Default)]
+struct Registry(Vec<(u16, String, String, String)>);
+
 /// Writes an ecc log incrementally to any `Write + Seek` (a file, a `Cursor<Vec<u8>>`).
 ///
 /// Channels (see [`Topic`]): `/joint_state`, `/torque`, `/energy`, `/contact` on every
@@ -237,6 +253,8 @@ pub struct McapLogger<W: Write + Seek> {
     scene_countdown: u32,
     last_ns: u64,
     stream: Stream,
+    registry: Registry,
+    tee: Option<Box<dyn Tee>>,
 }
 
 /// What [`McapLogger::stream_sample`] and friends hold back to write a run in
@@ -328,6 +346,7 @@ impl<W: Write + Seek> McapLogger<W> {
         }
 
         let scene = model.is_some() && opts.scene_every > 0;
+        let mut registry = Registry::default();
         let mut chans = [None; Topic::ALL.len()];
         for t in Topic::ALL {
             let wanted = match t {
@@ -340,6 +359,9 @@ impl<W: Write + Seek> McapLogger<W> {
                 let sid = w.add_schema(t.schema_name(), SCHEMA_ENCODING, schema.as_bytes())?;
                 let id = w.add_channel(sid, t.name(), MESSAGE_ENCODING, &BTreeMap::new())?;
                 chans[t.index()] = Some(Chan { id, seq: 0 });
+                registry
+                    .0
+                    .push((id, t.name().to_owned(), t.schema_name().to_owned(), schema));
             }
         }
         Ok(Self {
@@ -353,7 +375,18 @@ impl<W: Write + Seek> McapLogger<W> {
             scene_countdown: 0,
             last_ns: opts.start_time_ns,
             stream: Stream::default(),
+            registry,
+            tee: None,
         })
+    }
+
+    /// Sends every message from now on to `tee` as well (told first of the channels added so
+    /// far): the live view of a run that is also logged.
+    pub fn set_tee(&mut self, mut tee: Box<dyn Tee>) {
+        for (id, topic, name, schema) in &self.registry.0 {
+            tee.channel(*id, topic, name, schema);
+        }
+        self.tee = Some(tee);
     }
 
     /// The options in use.
@@ -397,8 +430,14 @@ impl<W: Write + Seek> McapLogger<W> {
         self.last_ns
     }
 
-    /// Writes the bytes in `self.buf` on `chan`.
-    fn write_buf(w: &mut mcap::Writer<W>, chan: &mut Chan, ns: u64, buf: &[u8]) -> Result<(), LogError> {
+    /// Writes the bytes in `self.buf` on `chan` (and hands them to the tee).
+    fn write_buf(
+        w: &mut mcap::Writer<W>,
+        tee: &mut Option<Box<dyn Tee>>,
+        chan: &mut Chan,
+        ns: u64,
+        buf: &[u8],
+    ) -> Result<(), LogError> {
         let header = mcap::records::MessageHeader {
             channel_id: chan.id,
             sequence: chan.seq,
@@ -407,6 +446,9 @@ impl<W: Write + Seek> McapLogger<W> {
         };
         chan.seq = chan.seq.wrapping_add(1);
         w.write_to_known_channel(&header, buf)?;
+        if let Some(t) = tee {
+            t.message(chan.id, ns, buf);
+        }
         Ok(())
     }
 
@@ -419,7 +461,7 @@ impl<W: Write + Seek> McapLogger<W> {
             topic: topic.name().to_owned(),
             source,
         })?;
-        Self::write_buf(&mut self.w, chan, ns, &self.buf)
+        Self::write_buf(&mut self.w, &mut self.tee, chan, ns, &self.buf)
     }
 
     /// Logs one sample on `/joint_state`, `/torque`, `/energy` and `/contact`, and the stick
@@ -496,7 +538,7 @@ impl<W: Write + Seek> McapLogger<W> {
                 topic: Topic::Walker.name().to_owned(),
                 source,
             })?;
-            Self::write_buf(&mut self.w, chan, ns, &self.buf)?;
+            Self::write_buf(&mut self.w, &mut self.tee, chan, ns, &self.buf)?;
         }
         if self.chans[Topic::Tf.index()].is_some() {
             for tf in figure::transforms(&model, s, stamp) {
@@ -530,7 +572,7 @@ impl<W: Write + Seek> McapLogger<W> {
                     source,
                 },
             )?;
-            Self::write_buf(&mut self.w, chan, ns, &self.buf)?;
+            Self::write_buf(&mut self.w, &mut self.tee, chan, ns, &self.buf)?;
         }
         Ok(())
     }
@@ -593,13 +635,20 @@ impl<W: Write + Seek> McapLogger<W> {
         if self.extra.contains_key(topic) {
             return Ok(());
         }
+        let schema = schema.to_string();
         let sid = self
             .w
-            .add_schema(schema_name, SCHEMA_ENCODING, schema.to_string().as_bytes())?;
+            .add_schema(schema_name, SCHEMA_ENCODING, schema.as_bytes())?;
         let id = self
             .w
             .add_channel(sid, topic, MESSAGE_ENCODING, &BTreeMap::new())?;
         self.extra.insert(topic.to_owned(), Chan { id, seq: 0 });
+        if let Some(t) = &mut self.tee {
+            t.channel(id, topic, schema_name, &schema);
+        }
+        self.registry
+            .0
+            .push((id, topic.to_owned(), schema_name.to_owned(), schema));
         Ok(())
     }
 
@@ -627,7 +676,7 @@ impl<W: Write + Seek> McapLogger<W> {
         let Some(chan) = self.extra.get_mut(topic) else {
             return Err(LogError::InvalidInput("extra topic was not registered"));
         };
-        Self::write_buf(&mut self.w, chan, ns, &self.buf)
+        Self::write_buf(&mut self.w, &mut self.tee, chan, ns, &self.buf)
     }
 
     /// Logs a whole run in time order: every sample (the stick figure decimated, and always on

@@ -162,6 +162,16 @@ def test_a_simulation_plays_live_and_bad_options_are_refused(ecc_sim_bin: Path, 
     assert p.returncode == 0, err
     counts = check_against_the_log(got, log)
     assert counts.get("/joint_state", 0) >= 100 and counts.get("/steps", 0) >= 1, counts
+    # Decimated by log time: at most one sample per 10 ms of the 2 s (from 1 kHz).
+    assert counts["/joint_state"] <= 201, counts
+    # The kneed biped's log plays the same way, its signals decimated too.
+    klog = tmp_path / "fig12.mcap"
+    p, port = start([str(ecc_sim_bin), "run", "fig12", "--duration", "2", "--out", str(klog),
+                     "--live", "127.0.0.1:0", "--speed", "4", "-q"])
+    got = asyncio.run(reader(port))
+    assert p.wait(timeout=60) == 0
+    counts = check_against_the_log(got, klog)
+    assert 20 <= counts.get("/kneed/joint_state", 0) <= 201 and counts.get("/kneed/walker", 0) <= 61, counts
     # Refused before anything runs or is written: a speed that is no speed, an address in use.
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))

@@ -25,7 +25,6 @@ use foxglove::{
 };
 
 use super::logger::Tee;
-use super::Topic;
 
 /// Decimation of the live view, in log time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -177,18 +176,17 @@ struct LiveTee {
 }
 
 impl LiveTee {
-    /// How often `topic` is served (0: every message).
+    /// How often `topic` is served (0: every message). The per-sample signals of the compass
+    /// log, of the kneed biped's (`/kneed/...`) and of the hardware loop are decimated; what
+    /// happens seldom (events, steps, heel strikes, faults, the outcome, the report) is served
+    /// whole.
     fn every(&self, topic: &str) -> Duration {
-        match Topic::from_name(topic) {
-            Some(Topic::Walker | Topic::Tf) => self.rates.scene,
-            Some(Topic::JointState | Topic::Torque | Topic::Energy | Topic::Contact) => self.rates.signal,
-            Some(_) => Duration::ZERO,
-            // The hardware loop's own channels: per-tick signals are decimated, what happens
-            // seldom (heel strikes, faults, the report) is served whole.
-            None => match topic {
-                "/loop" | "/reference" | "/motors" | "/virtual_robot" => self.rates.signal,
-                _ => Duration::ZERO,
-            },
+        let own = topic.strip_prefix("/kneed").unwrap_or(topic);
+        match own {
+            "/walker" | "/tf" => self.rates.scene,
+            "/joint_state" | "/torque" | "/energy" | "/contact" | "/loop" | "/reference" | "/motors"
+            | "/virtual_robot" => self.rates.signal,
+            _ => Duration::ZERO,
         }
     }
 }

@@ -1,6 +1,6 @@
-//! A live view of a log while it is written: the Foxglove SDK's WebSocket server
-//! (`foxglove.websocket.v1`, what Foxglove's "Open connection → Foxglove WebSocket" speaks)
-//! serving the log's own channels.
+//! A live view of a log while it is written: the Foxglove SDK's WebSocket server (subprotocol
+//! `foxglove.sdk.v1`, the successor of `foxglove.websocket.v1`; Foxglove's "Open connection →
+//! Foxglove WebSocket") serving the log's own channels.
 //!
 //! [`LiveServer::tee`] is a [`Tee`] for [`McapLogger::set_tee`](super::McapLogger::set_tee): each
 //! channel the log adds is advertised with the same topic, JSON Schema and JSON encoding, and each

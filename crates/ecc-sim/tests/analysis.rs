@@ -119,34 +119,45 @@ fn a_basin_cell_at_the_fixed_point_converges_and_one_far_away_falls() {
     assert_eq!(one, b);
 }
 
-#[test]
-fn mfpt_is_unbounded_on_smooth_ground_and_falls_with_roughness() {
+/// The MFPT of the goswami gait on `ground` over three increasing sigmas (the first 0): no fall
+/// within the cap at 0 (an unbounded MFPT), falls at the largest, the MFPT decreasing, and the
+/// same table on 1 and 2 threads. Returns the settings and the table.
+fn mfpt_falls_with_sigma(ground: Ground, sigmas: [f64; 3], seed: u64) -> (TerrainConfig, terrain::Terrain) {
     let s = goswami();
     let (_, cycle) = cycle_of(&s);
     let start = s.model().state_from_section(&cycle.points[0]);
     let cfg = TerrainConfig {
-        ground: Ground::Slope,
-        sigmas: vec![0.0, 0.01, 0.03],
+        ground,
+        sigmas: sigmas.to_vec(),
         rollouts: 24,
         cap: 200,
-        seed: 7,
+        seed,
         level: 0.95,
     };
     let t = on(2)
         .install(|| terrain::mfpt(&s, &start, &cfg, &Control::none()))
         .unwrap();
     assert!(t.complete);
-    assert_eq!(t.rows[0].falls, 0, "never falls on smooth ground within the cap");
+    assert_eq!(
+        t.rows[0].falls, 0,
+        "{ground:?}: never falls at sigma 0 within the cap"
+    );
     assert!(t.rows[0].mfpt.mean.is_infinite());
     assert!(t.rows[2].falls > 0);
     let m: Vec<f64> = t.rows.iter().map(|r| r.mfpt.mean).collect();
-    assert!(m[0] > m[1] && m[1] > m[2], "{m:?}");
+    assert!(m[0] > m[1] && m[1] > m[2], "{ground:?}: {m:?}");
     assert_eq!(
         t,
         on(1)
             .install(|| terrain::mfpt(&s, &start, &cfg, &Control::none()))
             .unwrap()
     );
+    (cfg, t)
+}
+
+#[test]
+fn mfpt_is_unbounded_on_smooth_ground_and_falls_with_roughness() {
+    mfpt_falls_with_sigma(Ground::Slope, [0.0, 0.01, 0.03], 7);
 }
 
 #[test]
@@ -360,35 +371,14 @@ fn the_kneed_biped_strikes_the_foothold_below_or_above_too() {
 
 #[test]
 fn mfpt_on_step_heights_is_unbounded_on_flat_ground_and_falls_with_their_spread() {
+    let (cfg, t) = mfpt_falls_with_sigma(Ground::Height, [0.0, 0.003, 0.006], 3);
+    // Not the slope Monte Carlo under another name: the same seed on slopes differs.
     let s = goswami();
     let (_, cycle) = cycle_of(&s);
-    let start = s.model.state_from_section(&cycle.points[0]);
-    let cfg = TerrainConfig {
-        ground: Ground::Height,
-        sigmas: vec![0.0, 0.003, 0.006],
-        rollouts: 24,
-        cap: 200,
-        seed: 3,
-        level: 0.95,
-    };
-    let t = on(2)
-        .install(|| terrain::mfpt(&s, &start, &cfg, &Control::none()))
-        .unwrap();
-    assert!(t.complete);
-    assert_eq!(t.rows[0].falls, 0, "never falls without steps");
-    assert!(t.rows[2].falls > 0);
-    let m: Vec<f64> = t.rows.iter().map(|r| r.mfpt.mean).collect();
-    assert!(m[0] > m[1] && m[1] > m[2], "{m:?}");
-    // Not the slope Monte Carlo under another name: the same seed on slopes differs.
+    let start = s.model().state_from_section(&cycle.points[0]);
     let slopes = TerrainConfig {
         ground: Ground::Slope,
-        ..cfg.clone()
+        ..cfg
     };
     assert_ne!(t, terrain::mfpt(&s, &start, &slopes, &Control::none()).unwrap());
-    assert_eq!(
-        t,
-        on(1)
-            .install(|| terrain::mfpt(&s, &start, &cfg, &Control::none()))
-            .unwrap()
-    );
 }

@@ -179,24 +179,25 @@ fn the_tables_do_not_depend_on_the_threads() {
     assert!(rows[0].starts_with("goswami,slope,0,6,0,240,inf,"), "{mfpt}");
 }
 
+/// `ecc-sim design-map fig7` over lambda = 0.25..0.34 x mu = 8..10 on 2 x 2 cells, then `more`.
+fn design_fig7(dir: &Path, more: &[&str]) -> Output {
+    let base = [
+        "design-map",
+        "fig7",
+        "--x",
+        "lambda=0.25:0.34",
+        "--y",
+        "mu=8:10",
+        "--cells",
+        "2",
+    ];
+    ecc_sim(dir, &[&base[..], more].concat())
+}
+
 #[test]
 fn design_map_finds_gaits_and_writes_its_heat_map() {
     let dir = temp_dir("design");
-    let o = ecc_sim(
-        &dir,
-        &[
-            "design-map",
-            "fig7",
-            "--x",
-            "lambda=0.25:0.34",
-            "--y",
-            "mu=8:10",
-            "--cells",
-            "2",
-            "--metric",
-            "speed",
-        ],
-    );
+    let o = design_fig7(&dir, &["--metric", "speed"]);
     let out = text(&o.stdout);
     assert_eq!(o.status.code(), Some(0), "{out}{}", text(&o.stderr));
     let csv = std::fs::read_to_string(dir.join("fig7-design.csv")).unwrap();
@@ -218,17 +219,9 @@ fn design_map_finds_gaits_and_writes_its_heat_map() {
 
     // With the MFPT on step heights: the summary says on what ground, every stable gait has its
     // MFPT (fig7 at sigma = 2 mm walks tens of steps, so some rollouts fall within 60).
-    let o = ecc_sim(
+    let o = design_fig7(
         &dir,
         &[
-            "design-map",
-            "fig7",
-            "--x",
-            "lambda=0.25:0.34",
-            "--y",
-            "mu=8:10",
-            "--cells",
-            "2",
             "--metric",
             "mfpt",
             "--mfpt-sigma",

@@ -49,9 +49,8 @@ pub(super) fn run(
         Some(addr) => {
             let server = LiveServer::start(addr, "ecc-controller", LiveRates::default())?;
             eprintln!(
-                "ecc-controller: live view on ws://{}:{} (Foxglove: Open connection -> Foxglove WebSocket)",
-                addr.rsplit_once(':').map_or(addr, |(h, _)| h),
-                server.port()
+                "ecc-controller: live view on {} (Foxglove: Open connection -> Foxglove WebSocket)",
+                server.url()
             );
             Some(server)
         }

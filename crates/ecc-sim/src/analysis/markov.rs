@@ -37,8 +37,9 @@
 //! larger than `1 / (1 - lambda_2)` by the transient from the cycle, which matters when the MFPT
 //! is short.
 
+use super::terrain::{self, Ground, StepOutcome};
 use super::{invalid, step_config, AnalysisError, Control, Study};
-use crate::poincare::{self, MapError, SectionPoint};
+use crate::poincare::SectionPoint;
 use crate::walker::WalkerModel;
 use nalgebra::{DMatrix, Matrix4, Vector4};
 use rand::SeedableRng;
@@ -341,6 +342,12 @@ struct Row {
     steps: u64,
 }
 
+/// The chain point of the post-impact state `x` on the slope `phi` it was struck on.
+fn landing<S: Study>(x: &<S::Model as WalkerModel>::State, phi: f64) -> ChainPoint {
+    let p = <S::Model as WalkerModel>::section_of(x);
+    ChainPoint::new(p[0], p[1], p[2], phi)
+}
+
 /// The transitions from state `x0`: a scan of `z`, the fall thresholds by bisection, the
 /// surviving slopes by quadrature. `None` when stopped.
 fn transitions<S: Study>(
@@ -356,21 +363,13 @@ fn transitions<S: Study>(
     let mut stop = ctl.stopper();
     let mut steps = 0u64;
     // One step on slope phi0 + sigma z: Ok(Some(landing)), Ok(None) for a fall, Err when
-    // stopped. A slope the model refuses is ground the walker cannot stand on: a fall, as in
-    // the Monte Carlo.
+    // stopped ([`terrain::step_on`], as in the Monte Carlo).
     let mut step = |z: f64| -> Result<Option<ChainPoint>, ()> {
         steps += 1;
-        let phi = phi0 + cfg.sigma * z;
-        let Ok(model) = s.model_on_slope(phi) else {
-            return Ok(None);
-        };
-        match poincare::step_from_state(&model, s.controller(), &sim, x0, &mut stop) {
-            Ok(r) => {
-                let x = <S::Model as WalkerModel>::section_of(&r.post);
-                Ok(Some(ChainPoint::new(x[0], x[1], x[2], phi)))
-            }
-            Err(MapError::Interrupted) => Err(()),
-            Err(_) => Ok(None),
+        match terrain::step_on(s, Ground::Slope, phi0, cfg.sigma, z, &sim, x0, &mut stop) {
+            Ok(post) => Ok(Some(landing::<S>(&post, phi0 + cfg.sigma * z))),
+            Err(StepOutcome::Stopped) => Err(()),
+            Err(StepOutcome::Fell) => Ok(None),
         }
     };
     let zmax = cfg.z_max;
@@ -469,19 +468,13 @@ fn pilot<S: Study>(
             let mut out = Vec::with_capacity(n as usize);
             for _ in 0..n {
                 let z: f64 = StandardNormal.sample(&mut rng);
-                let phi = phi0 + cfg.sigma * z;
-                let r = match s.model_on_slope(phi) {
-                    Ok(model) => poincare::step_from_state(&model, s.controller(), &sim, &x, &mut stop),
-                    Err(_) => Err(MapError::Timeout),
-                };
-                match r {
-                    Ok(r) => {
-                        x = r.post;
-                        let p = <S::Model as WalkerModel>::section_of(&x);
-                        out.push(ChainPoint::new(p[0], p[1], p[2], phi));
+                match terrain::step_on(s, Ground::Slope, phi0, cfg.sigma, z, &sim, &x, &mut stop) {
+                    Ok(post) => {
+                        x = post;
+                        out.push(landing::<S>(&x, phi0 + cfg.sigma * z));
                     }
-                    Err(MapError::Interrupted) => return None,
-                    Err(_) => x = *start,
+                    Err(StepOutcome::Stopped) => return None,
+                    Err(StepOutcome::Fell) => x = *start,
                 }
             }
             Some(out)
@@ -536,8 +529,7 @@ pub fn markov_mfpt<S: Study>(
             ),
         ));
     }
-    let s0 = <S::Model as WalkerModel>::section_of(start);
-    cloud.push(ChainPoint::new(s0[0], s0[1], s0[2], phi0));
+    cloud.push(landing::<S>(start, phi0));
     let mesh = Mesh::around(&cloud, cfg)?;
     let gl = gauss_legendre(cfg.per_unit);
     let n = mesh.len();

@@ -152,6 +152,43 @@ pub struct Terrain {
     pub complete: bool,
 }
 
+/// Why [`step_on`] did not walk its step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepOutcome {
+    /// The walker fell (or the ground was none it can stand on).
+    Fell,
+    /// Stopped by the caller.
+    Stopped,
+}
+
+/// One step from the post-impact state `x` on the ground of draw `z` (`sim`: the return map's
+/// settings, [`step_config`]): the next post-impact state. Ground the model refuses (a slope or
+/// a step beyond its range) is ground the walker cannot stand on: a fall, not an error of the
+/// analysis — for the Monte Carlo and the Markov chain alike.
+///
+/// # Errors
+/// [`StepOutcome`]: a fall, or stopped.
+#[allow(clippy::too_many_arguments)]
+pub fn step_on<S: Study>(
+    s: &S,
+    ground: Ground,
+    phi0: f64,
+    sigma: f64,
+    z: f64,
+    sim: &crate::hybrid::SimConfig,
+    x: &<S::Model as WalkerModel>::State,
+    stop: &mut dyn FnMut() -> bool,
+) -> Result<<S::Model as WalkerModel>::State, StepOutcome> {
+    let Ok(model) = ground.model(s, phi0, sigma, z) else {
+        return Err(StepOutcome::Fell);
+    };
+    match poincare::step_from_state(&model, s.controller(), sim, x, stop) {
+        Ok(r) => Ok(r.post),
+        Err(MapError::Interrupted) => Err(StepOutcome::Stopped),
+        Err(_) => Err(StepOutcome::Fell),
+    }
+}
+
 /// One rollout from `start` on `ground`: `None` when stopped.
 #[allow(clippy::too_many_arguments)]
 pub fn rollout<S: Study>(
@@ -168,15 +205,10 @@ pub fn rollout<S: Study>(
     let mut x = *start;
     for n in 0..cap {
         let z: f64 = StandardNormal.sample(rng);
-        // Ground the model refuses (a slope or a step beyond its range) is ground the walker
-        // cannot stand on: a fall, not an error of the analysis.
-        let Ok(model) = ground.model(s, phi0, sigma, z) else {
-            return Some(Rollout { steps: n, fell: true });
-        };
-        match poincare::step_from_state(&model, s.controller(), &cfg, &x, stop) {
-            Ok(r) => x = r.post,
-            Err(MapError::Interrupted) => return None,
-            Err(_) => return Some(Rollout { steps: n, fell: true }),
+        match step_on(s, ground, phi0, sigma, z, &cfg, &x, stop) {
+            Ok(post) => x = post,
+            Err(StepOutcome::Stopped) => return None,
+            Err(StepOutcome::Fell) => return Some(Rollout { steps: n, fell: true }),
         }
     }
     Some(Rollout {

@@ -157,9 +157,8 @@ pub(super) fn live_server(a: &RunArgs) -> Result<Option<LiveServer>, CliError> {
     let s = LiveServer::start(addr, "ecc-sim", LiveRates::default())
         .map_err(|e| option_error("--live", e.to_string()))?;
     eprintln!(
-        "ecc-sim: live view on ws://{}:{}, {} s simulated per second (Foxglove: Open connection -> Foxglove WebSocket)",
-        addr.rsplit_once(':').map_or(addr.as_str(), |(h, _)| h),
-        s.port(),
+        "ecc-sim: live view on {}, {} s simulated per second (Foxglove: Open connection -> Foxglove WebSocket)",
+        s.url(),
         a.speed
     );
     Ok(Some(s))

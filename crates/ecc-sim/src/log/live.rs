@@ -59,6 +59,8 @@ pub struct LiveServer {
     ctx: Arc<Context>,
     handle: Option<WebSocketServerHandle>,
     rates: LiveRates,
+    /// The host as given (brackets of an IPv6 address kept), for [`Self::url`].
+    host: String,
 }
 
 impl LiveServer {
@@ -78,11 +80,10 @@ impl LiveServer {
         let port: u16 = port
             .parse()
             .map_err(|_| err(format!("`{port}` is not a port number")))?;
-        let host = host.trim_start_matches('[').trim_end_matches(']');
         let ctx = Context::new();
         let handle = WebSocketServer::new()
             .name(name)
-            .bind(host, port)
+            .bind(host.trim_start_matches('[').trim_end_matches(']'), port)
             .context(&ctx)
             // A second of a fast channel per client; a client slower than that loses the
             // oldest messages, the logger never waits.
@@ -93,7 +94,14 @@ impl LiveServer {
             ctx,
             handle: Some(handle),
             rates,
+            host: host.to_owned(),
         })
+    }
+
+    /// The address a viewer connects to, `ws://HOST:PORT` (the port bound, also when 0 was
+    /// asked for).
+    pub fn url(&self) -> String {
+        format!("ws://{}:{}", self.host, self.port())
     }
 
     /// The port served.

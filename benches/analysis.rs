@@ -41,9 +41,9 @@ fn benches(c: &mut Criterion) {
         conv_tol: 1e-3,
     };
     let family = WalkerFamily::new(s.clone(), "phi").unwrap();
-    // 64 values (four chunks: the heads in sequence, the rest in parallel) spread over the
-    // 400-value slope diagram's range, 200 transient + 64 recorded steps each.
-    let block = linspace("phi", 0.04, 0.09, 64).unwrap();
+    // The target's diagram: 400 values of the slope, 200 transient + 64 recorded steps each
+    // (25 chunks: the heads in sequence beside the rest, in parallel), doublings not located.
+    let block = linspace("phi", 0.04, 0.09, 400).unwrap();
     let bcfg = BifurcationConfig {
         locate: false,
         ..BifurcationConfig::default()
@@ -67,7 +67,7 @@ fn benches(c: &mut Criterion) {
             })
         });
         g.throughput(Throughput::Elements(block.len() as u64));
-        g.bench_function("bifurcation_goswami_64_values_264_steps", |b| {
+        g.bench_function("bifurcation_goswami_400_values_264_steps", |b| {
             b.iter(|| {
                 pool.install(|| {
                     bifurcation::rows(&family, black_box(&block), &bcfg, &Control::none()).unwrap()

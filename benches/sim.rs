@@ -4,6 +4,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use ecc_core::control::Controller;
 use ecc_core::model::compass::CompassTrig;
+use ecc_sim::hybrid::{HybridLanes, LANES};
 use ecc_sim::poincare::{fixed_point, jacobian, section_of, PoincareConfig};
 use ecc_sim::rk4::rk4_step;
 use ecc_sim::run::simulate_with_progress;
@@ -11,6 +12,15 @@ use ecc_sim::scenario::Scenario;
 use ecc_sim::{simulate, Advance, Hybrid, SimConfig};
 use nalgebra::{Vector2, Vector4};
 use std::hint::black_box;
+
+/// A batch of the batch path holding `sims`.
+fn into_lanes<C: Controller>(sims: Vec<Hybrid<C>>) -> HybridLanes<C> {
+    let mut lanes = HybridLanes::default();
+    for s in sims {
+        lanes.push(s);
+    }
+    lanes
+}
 
 fn benches(c: &mut Criterion) {
     let s = Scenario::named("fig7").unwrap();
@@ -52,6 +62,88 @@ fn benches(c: &mut Criterion) {
             }
         })
     });
+
+    // The batch path: four fig7 walkers (perturbed starts) advanced together, beside the same four
+    // advanced one by one; throughput per walker advance.
+    let lanes_cfg = SimConfig {
+        duration: 1e5,
+        record_every: 0,
+        ..s.sim
+    };
+    let lane_sims = || -> Vec<_> {
+        (0..LANES)
+            .map(|i| {
+                let mut x = s.x0;
+                x.dtheta[0] *= 1.0 + 0.002 * i as f64;
+                Hybrid::new(model, lanes_cfg, ctrl, 0.0, x).unwrap()
+            })
+            .collect()
+    };
+    let mut g = c.benchmark_group("hybrid_advance_fig7_4_walkers");
+    g.throughput(criterion::Throughput::Elements(LANES as u64));
+    g.bench_function("one_by_one", |b| {
+        let mut sims = lane_sims();
+        b.iter(|| {
+            for s in &mut sims {
+                black_box(s.advance());
+            }
+            if sims.iter().any(|s| s.ended().is_some()) {
+                sims = lane_sims();
+            }
+        })
+    });
+    g.bench_function("lanes", |b| {
+        let mut lanes = into_lanes(lane_sims());
+        let mut out = [Advance::Grid; LANES];
+        b.iter(|| {
+            lanes.advance_all(&mut out);
+            black_box(&out);
+            if (0..LANES).any(|k| lanes.ended(k).is_some()) {
+                lanes = into_lanes(lane_sims());
+            }
+        })
+    });
+    g.finish();
+    // The same for the passive walker of the analyses (goswami), one slope per walker.
+    let gos = Scenario::load(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/goswami.toml")).unwrap();
+    let gos_sims = || -> Vec<_> {
+        (0..LANES)
+            .map(|i| {
+                let sc = gos.with_param("phi", 0.05 + 0.002 * i as f64).unwrap();
+                let cfg = SimConfig {
+                    duration: 1e5,
+                    record_every: 0,
+                    ..sc.sim
+                };
+                Hybrid::new(sc.model, cfg, sc.controller, 0.0, sc.x0).unwrap()
+            })
+            .collect()
+    };
+    let mut g = c.benchmark_group("hybrid_advance_goswami_4_walkers");
+    g.throughput(criterion::Throughput::Elements(LANES as u64));
+    g.bench_function("one_by_one", |b| {
+        let mut sims = gos_sims();
+        b.iter(|| {
+            for s in &mut sims {
+                black_box(s.advance());
+            }
+            if sims.iter().any(|s| s.ended().is_some()) {
+                sims = gos_sims();
+            }
+        })
+    });
+    g.bench_function("lanes", |b| {
+        let mut lanes = into_lanes(gos_sims());
+        let mut out = [Advance::Grid; LANES];
+        b.iter(|| {
+            lanes.advance_all(&mut out);
+            black_box(&out);
+            if (0..LANES).any(|k| lanes.ended(k).is_some()) {
+                lanes = into_lanes(gos_sims());
+            }
+        })
+    });
+    g.finish();
 
     // Start on the limit cycle so every step is a typical one.
     let warm = simulate(

@@ -461,22 +461,20 @@ impl<C: Controller> Hybrid<C> {
         let (dx, out, dd) = self.deriv(t, x, &trig);
         let s = state_of(x);
         let reaction = self.model.ground_reaction_with(&trig, &s, &dd);
-        let surf = self.ctrl.switching_surfaces(&self.model, t, &s);
-        let f = &self.cfg.falls;
-        let mut guards = [UNARMED; NG];
-        guards[G_HEEL] = self.model.heel_strike_guard(&s.theta);
-        guards[G_CTRL0] = surf[0].unwrap_or(UNARMED);
-        guards[G_CTRL0 + 1] = surf[1].unwrap_or(UNARMED);
-        guards[G_HIP] = f.hip_height_min * self.model.params().l - self.model.hip_height_with(&trig);
-        if f.backward {
-            guards[G_BACK] = -x[2];
-        }
-        if f.lift_off {
-            guards[G_LIFT] = -reaction.r_n;
-        }
-        if let Some(mu) = f.friction {
-            guards[G_SLIP] = reaction.r_t.abs() - mu * reaction.r_n;
-        }
+        self.point_at(t, x, (dx, out, reaction), (trig, exact_trig))
+    }
+
+    /// The point at `(t, x)` from its derivative, controller output and ground reaction (and
+    /// trig): every guard evaluated. Shared by the scalar and the lanes' evaluation.
+    #[inline(always)]
+    fn point_at(
+        &self,
+        t: f64,
+        x: &X6,
+        (dx, out, reaction): (X6, ControlOutput, GroundReaction),
+        (trig, exact_trig): (CompassTrig, bool),
+    ) -> Point {
+        let guards = self.guards_at(t, &state_of(x), &trig, (reaction.r_t, reaction.r_n));
         Point {
             t,
             x: *x,
@@ -487,6 +485,28 @@ impl<C: Controller> Hybrid<C> {
             trig,
             exact_trig,
         }
+    }
+
+    /// Every guard at `(t, s)` from the trig of its angles and the ground reaction `(R_t, R_n)`.
+    #[inline(always)]
+    fn guards_at(&self, t: f64, s: &CompassState, trig: &CompassTrig, (r_t, r_n): (f64, f64)) -> [f64; NG] {
+        let surf = self.ctrl.switching_surfaces(&self.model, t, s);
+        let f = &self.cfg.falls;
+        let mut guards = [UNARMED; NG];
+        guards[G_HEEL] = self.model.heel_strike_guard(&s.theta);
+        guards[G_CTRL0] = surf[0].unwrap_or(UNARMED);
+        guards[G_CTRL0 + 1] = surf[1].unwrap_or(UNARMED);
+        guards[G_HIP] = f.hip_height_min * self.model.params().l - self.model.hip_height_with(trig);
+        if f.backward {
+            guards[G_BACK] = -s.dtheta[0];
+        }
+        if f.lift_off {
+            guards[G_LIFT] = -r_n;
+        }
+        if let Some(mu) = f.friction {
+            guards[G_SLIP] = r_t.abs() - mu * r_n;
+        }
+        guards
     }
 
     /// Makes `p` the current point; a point with `libm`'s own trig becomes the anchor.
@@ -735,6 +755,9 @@ impl<C: Controller> Hybrid<C> {
         Advance::Event(event)
     }
 }
+
+mod lanes;
+pub use lanes::{HybridLanes, LANES};
 
 #[cfg(test)]
 mod tests {

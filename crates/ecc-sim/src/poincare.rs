@@ -22,7 +22,7 @@
 
 use crate::hybrid::{Advance, FallConfig, SimConfig};
 use crate::record::Outcome;
-use crate::walker::{Sim, WalkEvent, WalkOutcome, Walker, WalkerModel};
+use crate::walker::{Sim, SimBatch, WalkEvent, WalkOutcome, Walker, WalkerModel};
 use ecc_core::error::ParamError;
 use ecc_core::model::compass::CompassModel;
 use ecc_core::state::CompassState;
@@ -191,27 +191,122 @@ pub fn step_from_state<M: Walker<C>, C: Clone>(
         if sim.t() >= cfg.duration {
             return Err(MapError::Timeout);
         }
-        match sim.advance() {
-            Advance::Grid => {
-                n += 1;
-                if n & (crate::run::PROGRESS_EVERY - 1) == 0 && interrupted() {
-                    return Err(MapError::Interrupted);
-                }
+        let a = sim.advance();
+        if matches!(a, Advance::Grid) {
+            n += 1;
+            if n & (crate::run::PROGRESS_EVERY - 1) == 0 && interrupted() {
+                return Err(MapError::Interrupted);
             }
-            Advance::Event(ev) if ev.is_heel_strike() => {
-                // A fall or a violation that holds right after the reset (the kneed biped's knee
-                // that cannot flex) is no return either.
-                if let Some(o) = sim.ended() {
-                    return Err(MapError::NoReturn(o));
+        }
+        if let Some(r) = settle(model, sim.ended(), a) {
+            return r;
+        }
+    }
+}
+
+/// What one advance of a step's run means for the step: `None` while it goes on, else its end.
+fn settle<M: WalkerModel>(
+    model: &M,
+    ended: Option<M::Outcome>,
+    a: Advance<M::Event, M::Outcome>,
+) -> Option<Result<StateReturn<M::State>, MapErrorOf<M>>> {
+    match a {
+        Advance::Event(ev) if ev.is_heel_strike() => Some(match ended {
+            // A fall or a violation that holds right after the reset (the kneed biped's knee
+            // that cannot flex) is no return either.
+            Some(o) => Err(MapError::NoReturn(o)),
+            None => Ok(StateReturn {
+                post: *ev.post(),
+                period: ev.t(),
+                length: model.step_length(ev.pre()),
+            }),
+        }),
+        Advance::Grid | Advance::Event(_) => None,
+        Advance::Ended(o) => Some(Err(MapError::NoReturn(o))),
+    }
+}
+
+/// Steps to walk, handed out one at a time and told how each ended: the work of
+/// [`drive_steps`]. A source that answers a finished step with the walker's next step keeps its
+/// lanes busy: a walk of many steps, a grid of cells, a set of rollouts are each one source.
+pub trait StepSource<M: WalkerModel, C> {
+    /// What the source knows a step by (a cell, a rollout, a slot).
+    type Tag: Copy;
+    /// The next step to start: its tag, the walker and controller, and the state to walk from;
+    /// `None` when there is none to start now (more may come once a running step is done).
+    fn next(&mut self) -> Option<(Self::Tag, M, C, M::State)>;
+    /// Step `tag` ended with `r`: the post-impact state of its heel strike, or why not.
+    fn done(&mut self, tag: Self::Tag, r: Result<StateReturn<M::State>, MapErrorOf<M>>);
+    /// Whether steps will come that another thread's work has yet to make ready (asked when
+    /// none runs and [`Self::next`] has none: [`drive_steps`] then waits instead of ending).
+    fn waiting(&self) -> bool {
+        false
+    }
+}
+
+/// Walks every step `src` hands out, each as [`step_from_state`] would (the same results, bit for
+/// bit), up to [`SimBatch::WIDTH`] at a time advanced together ([`SimBatch::advance_all`]: the
+/// compass biped's in SIMD lanes). A step that ends is told to `src` at once and the free lane
+/// takes the next step `src` has, so the lanes stay full for as long as there is work; the batch
+/// path of the analyses. `interrupted` is asked first and every [`crate::run::PROGRESS_EVERY`] rounds; a stop
+/// ends every running step with [`MapError::Interrupted`] and returns `false`.
+pub fn drive_steps<M: Walker<C>, C, Src: StepSource<M, C>>(
+    src: &mut Src,
+    cfg: &SimConfig,
+    interrupted: &mut dyn FnMut() -> bool,
+) -> bool {
+    if interrupted() {
+        return false;
+    }
+    type Batch<M, C> = <<M as Walker<C>>::Sim as Sim>::Batch;
+    let width = <Batch<M, C> as SimBatch>::WIDTH.max(1);
+    // The running steps: their simulations, and their tags and models (for the step length).
+    let mut sims = Batch::<M, C>::default();
+    let mut tags: Vec<(Src::Tag, M)> = Vec::with_capacity(width);
+    let mut out: Vec<Advance<M::Event, M::Outcome>> = (0..width).map(|_| Advance::Grid).collect();
+    let mut n: u64 = 0;
+    loop {
+        while sims.len() < width {
+            let Some((tag, m, c, x0)) = src.next() else {
+                break;
+            };
+            match m.start(cfg, c, 0.0, &x0) {
+                Ok(s) => {
+                    sims.push(s);
+                    tags.push((tag, m));
                 }
-                return Ok(StateReturn {
-                    post: *ev.post(),
-                    period: ev.t(),
-                    length: model.step_length(ev.pre()),
-                });
+                Err(e) => src.done(tag, Err(MapError::Param(e))),
             }
-            Advance::Event(_) => {}
-            Advance::Ended(o) => return Err(MapError::NoReturn(o)),
+        }
+        if sims.is_empty() {
+            if !src.waiting() {
+                return true;
+            }
+            if interrupted() {
+                return false;
+            }
+            std::thread::sleep(std::time::Duration::from_micros(200));
+            continue;
+        }
+        for k in (0..sims.len()).rev() {
+            if sims.t(k) >= cfg.duration {
+                sims.remove(k);
+                src.done(tags.swap_remove(k).0, Err(MapError::Timeout));
+            }
+        }
+        sims.advance_all(&mut out);
+        n += 1;
+        if n & (crate::run::PROGRESS_EVERY - 1) == 0 && interrupted() {
+            for (tag, _) in tags {
+                src.done(tag, Err(MapError::Interrupted));
+            }
+            return false;
+        }
+        for k in (0..sims.len()).rev() {
+            if let Some(r) = settle(&tags[k].1, sims.ended(k), out[k]) {
+                sims.remove(k);
+                src.done(tags.swap_remove(k).0, r);
+            }
         }
     }
 }

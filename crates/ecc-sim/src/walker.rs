@@ -171,6 +171,9 @@ pub trait Sim {
     fn advance(
         &mut self,
     ) -> Advance<<Self::Model as WalkerModel>::Event, <Self::Model as WalkerModel>::Outcome>;
+    /// Several of these advanced together: the batch path of the analyses (the compass biped's
+    /// in SIMD lanes, [`crate::hybrid::HybridLanes`]; others one by one, [`OneByOne`]).
+    type Batch: SimBatch<Sim = Self>;
     /// The model.
     fn model(&self) -> &Self::Model;
     /// Time, s.
@@ -193,6 +196,96 @@ pub trait Sim {
     /// The current point (`pre_event`: the point just before the last event) as a sample with
     /// the bookkeeping `tag`.
     fn sample(&self, pre_event: bool, tag: &Tag) -> <Self::Model as WalkerModel>::Sample;
+}
+
+/// Simulations advanced together, each exactly as its own [`Sim::advance`] would: what
+/// [`crate::poincare::drive_steps`] keeps its running steps in. While a simulation is in the
+/// batch the batch may hold its state; [`Self::remove`] gives it back up to date.
+pub trait SimBatch: Default {
+    /// The simulation.
+    type Sim: Sim;
+    /// How many it holds at most (its lanes).
+    const WIDTH: usize;
+    /// How many it holds.
+    fn len(&self) -> usize;
+    /// Whether it holds none.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Adds a simulation (at most [`Self::WIDTH`]).
+    fn push(&mut self, sim: Self::Sim);
+    /// Simulation `k`, taken out; the last one takes its place.
+    fn remove(&mut self, k: usize) -> Self::Sim;
+    /// Time of simulation `k`, s.
+    fn t(&self, k: usize) -> f64;
+    /// The outcome of simulation `k`, once it has ended.
+    fn ended(&self, k: usize) -> Option<<<Self::Sim as Sim>::Model as WalkerModel>::Outcome>;
+    /// Advances every simulation once, writing what each did into `out` (at least
+    /// [`Self::len`] long).
+    fn advance_all(&mut self, out: &mut [AdvanceOf<<Self::Sim as Sim>::Model>]);
+}
+
+/// What an advance of a walker's simulation did.
+pub type AdvanceOf<M> = Advance<<M as WalkerModel>::Event, <M as WalkerModel>::Outcome>;
+
+/// The batch that advances its simulations one by one (one at a time).
+#[derive(Debug, Clone)]
+pub struct OneByOne<S>(Option<S>);
+
+impl<S> Default for OneByOne<S> {
+    fn default() -> Self {
+        Self(None)
+    }
+}
+
+impl<S: Sim> SimBatch for OneByOne<S> {
+    type Sim = S;
+    const WIDTH: usize = 1;
+    fn len(&self) -> usize {
+        usize::from(self.0.is_some())
+    }
+    fn push(&mut self, sim: S) {
+        assert!(self.0.is_none(), "one simulation at a time");
+        self.0 = Some(sim);
+    }
+    fn remove(&mut self, k: usize) -> S {
+        assert_eq!(k, 0, "one simulation");
+        self.0.take().expect("a simulation")
+    }
+    fn t(&self, _: usize) -> f64 {
+        self.0.as_ref().map_or(f64::NAN, Sim::t)
+    }
+    fn ended(&self, _: usize) -> Option<<S::Model as WalkerModel>::Outcome> {
+        self.0.as_ref().and_then(Sim::ended)
+    }
+    fn advance_all(&mut self, out: &mut [AdvanceOf<S::Model>]) {
+        if let Some(s) = &mut self.0 {
+            out[0] = s.advance();
+        }
+    }
+}
+
+impl<C: ecc_core::control::Controller> SimBatch for crate::hybrid::HybridLanes<C> {
+    type Sim = crate::hybrid::Hybrid<C>;
+    const WIDTH: usize = crate::hybrid::LANES;
+    fn len(&self) -> usize {
+        crate::hybrid::HybridLanes::len(self)
+    }
+    fn push(&mut self, sim: Self::Sim) {
+        crate::hybrid::HybridLanes::push(self, sim);
+    }
+    fn remove(&mut self, k: usize) -> Self::Sim {
+        crate::hybrid::HybridLanes::remove(self, k)
+    }
+    fn t(&self, k: usize) -> f64 {
+        crate::hybrid::HybridLanes::t(self, k)
+    }
+    fn ended(&self, k: usize) -> Option<crate::record::Outcome> {
+        crate::hybrid::HybridLanes::ended(self, k)
+    }
+    fn advance_all(&mut self, out: &mut [Advance]) {
+        crate::hybrid::HybridLanes::advance_all(self, out);
+    }
 }
 
 /// A walker under controller `C`: how to start its simulator.
@@ -290,6 +383,7 @@ impl<C: ecc_core::control::Controller> Sim for crate::hybrid::Hybrid<C> {
     fn advance(&mut self) -> Advance {
         crate::hybrid::Hybrid::advance(self)
     }
+    type Batch = crate::hybrid::HybridLanes<C>;
     fn model(&self) -> &CompassModel {
         crate::hybrid::Hybrid::model(self)
     }

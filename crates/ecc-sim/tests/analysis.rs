@@ -382,3 +382,111 @@ fn mfpt_on_step_heights_is_unbounded_on_flat_ground_and_falls_with_their_spread(
     };
     assert_ne!(t, terrain::mfpt(&s, &start, &slopes, &Control::none()).unwrap());
 }
+
+/// A walker map that hides the batch path: every step on its own ([`StepMap`]'s default drive,
+/// [`poincare::step_from_state`] underneath), the independent oracle of the lanes.
+struct OneByOne(WalkerMap<Scenario>);
+
+impl StepMap for OneByOne {
+    fn start(&self, stop: &mut dyn FnMut() -> bool) -> Result<poincare::SectionPoint, bifurcation::StepFail> {
+        self.0.start(stop)
+    }
+    fn step(
+        &self,
+        x: &poincare::SectionPoint,
+        stop: &mut dyn FnMut() -> bool,
+    ) -> Result<poincare::Return, bifurcation::StepFail> {
+        self.0.step(x, stop)
+    }
+}
+
+struct OneByOneFamily(WalkerFamily<Scenario>);
+
+impl bifurcation::Family for OneByOneFamily {
+    type Member = OneByOne;
+    fn member(&self, p: f64) -> Result<OneByOne, String> {
+        self.0.member(p).map(OneByOne)
+    }
+}
+
+/// The batch path (steps of four walkers in SIMD lanes, a walk's next step as soon as its last
+/// ends, the chunk heads beside the chunks) gives the one-by-one path's results bit for bit: a
+/// bifurcation diagram across a doubling with falls at its end, a basin block with converging,
+/// falling and undecided cells, and rough-ground rollouts against a loop of single steps.
+#[test]
+fn the_batch_path_is_the_one_by_one_path_bit_for_bit() {
+    let s = goswami();
+    let family = WalkerFamily::new(s.clone(), "phi").unwrap();
+    let values = linspace("phi", 0.06, 0.16, 23).unwrap();
+    let cfg = BifurcationConfig {
+        transient: 30,
+        window: 8,
+        chunk: 4,
+        locate: false,
+        ..BifurcationConfig::default()
+    };
+    for threads in [1, 2] {
+        let batch =
+            on(threads).install(|| bifurcation::rows(&family, &values, &cfg, &Control::none()).unwrap());
+        let one = on(threads).install(|| {
+            bifurcation::rows(&OneByOneFamily(family.clone()), &values, &cfg, &Control::none()).unwrap()
+        });
+        assert_eq!(batch, one, "{threads} threads");
+        assert!(batch
+            .iter()
+            .any(|r| matches!(r.status, RowStatus::Walking(Regime::Periodic(2)))));
+        assert!(batch.iter().any(|r| matches!(r.status, RowStatus::Fell { .. })));
+    }
+
+    let (m, cycle) = cycle_of(&s);
+    let c = cycle.points[0];
+    let bcfg = BasinConfig {
+        axes: [0, 1],
+        xs: linspace("x", c[0] - 0.3, c[0] + 0.3, 9).unwrap(),
+        ys: linspace("y", c[1] - 0.6, c[1] + 0.6, 9).unwrap(),
+        fixed: None,
+        max_steps: 12,
+        conv_tol: 1e-3,
+    };
+    let batch = basin::basin(&m, &cycle.points, &bcfg, &Control::none()).unwrap();
+    let one = basin::basin(&OneByOne(m.clone()), &cycle.points, &bcfg, &Control::none()).unwrap();
+    assert_eq!(batch, one);
+    for kind in ["converged", "fell", "undecided"] {
+        assert!(batch.cells.iter().any(|f| f.name() == kind), "no {kind} cell");
+    }
+
+    let start = s.model.state_from_section(&c);
+    let spec = terrain::RolloutSpec {
+        ground: Ground::Slope,
+        phi0: s.param("phi").unwrap(),
+        sigma: 0.006,
+        cap: 40,
+    };
+    let mut rngs: Vec<_> = (0..7).map(|i| terrain::rollout_rng(3, 0, i)).collect();
+    let batch = terrain::rollouts_of(&s, &start, &spec, &mut rngs, &mut || false);
+    let cfg = bifurcation::WalkerMap::new(s.clone())
+        .unwrap()
+        .config()
+        .to_owned();
+    for (i, r) in batch.iter().enumerate() {
+        // The same rollout as a loop of single steps.
+        let mut rng = terrain::rollout_rng(3, 0, i as u32);
+        let mut x = start;
+        let mut expect = terrain::Rollout {
+            steps: spec.cap,
+            fell: false,
+        };
+        for n in 0..spec.cap {
+            let z: f64 = rand_distr::Distribution::sample(&rand_distr::StandardNormal, &mut rng);
+            match terrain::step_on(&s, spec.ground, spec.phi0, spec.sigma, z, &cfg, &x, &mut || false) {
+                Ok(post) => x = post,
+                Err(_) => {
+                    expect = terrain::Rollout { steps: n, fell: true };
+                    break;
+                }
+            }
+        }
+        assert_eq!(*r, Some(expect), "rollout {i}");
+    }
+    assert!(batch.iter().flatten().any(|r| r.fell) && batch.iter().flatten().any(|r| r.steps > 3));
+}

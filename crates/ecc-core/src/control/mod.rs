@@ -297,6 +297,13 @@ pub trait Controller {
     /// The inputs at `(t, x)`. Pure: does not change the controller.
     fn compute(&self, model: &CompassModel, t: f64, x: &CompassState) -> ControlOutput;
 
+    /// Whether the law's inputs `u` are zero in every state (the passive walker), so that a batch
+    /// of walkers can skip asking for them where only `u` is needed (the simulator's RK4 stages).
+    /// Default `false`; `true` only where `compute(..).u` is zero whatever the state.
+    fn input_is_zero(&self) -> bool {
+        false
+    }
+
     /// Values of the armed switching surfaces at `(t, x)`; default none.
     fn switching_surfaces(&self, _model: &CompassModel, _t: f64, _x: &CompassState) -> Surfaces {
         [None; MAX_SURFACES]
@@ -522,6 +529,10 @@ impl Controller for AnyController {
     #[inline(always)]
     fn compute(&self, model: &CompassModel, t: f64, x: &CompassState) -> ControlOutput {
         dispatch!(self, c => c.compute(model, t, x))
+    }
+    #[inline]
+    fn input_is_zero(&self) -> bool {
+        dispatch!(self, c => c.input_is_zero())
     }
     #[inline]
     fn switching_surfaces(&self, model: &CompassModel, t: f64, x: &CompassState) -> Surfaces {

@@ -10,6 +10,9 @@ pub struct Passive;
 
 impl Controller for Passive {
     fn begin_step(&mut self, _: &CompassModel, _: f64, _: &CompassState) {}
+    fn input_is_zero(&self) -> bool {
+        true
+    }
     #[inline]
     fn compute(&self, _: &CompassModel, t: f64, x: &CompassState) -> ControlOutput {
         // Zero either way, but a non-finite state is still reported.

@@ -8,7 +8,7 @@
 
 use crate::contact::GroundReaction;
 use crate::error::ParamError;
-use crate::math::{cos, sin, sin_cos, sin_cos_near, tan};
+use crate::math::{cos, sin, sin_cos, sin_cos_near, tan, Real};
 use crate::params::CompassParams;
 use crate::state::CompassState;
 use nalgebra::{Matrix2, Vector2};
@@ -104,17 +104,107 @@ impl CompassTrig {
         self.try_near(theta0, theta).unwrap_or_else(|| Self::new(theta))
     }
 
+    /// The trig from the legs' sines and cosines ([`difference_trig`] for the rest).
     #[inline(always)]
-    fn from_legs(s1: f64, c1: f64, s2: f64, c2: f64) -> Self {
+    pub fn from_legs(s1: f64, c1: f64, s2: f64, c2: f64) -> Self {
+        let (s12, c12) = difference_trig(s1, c1, s2, c2);
         Self {
             s1,
             c1,
             s2,
             c2,
-            s12: s1 * c2 - c1 * s2,
-            c12: c1 * c2 + s1 * s2,
+            s12,
+            c12,
         }
     }
+}
+
+/// `(sin(theta1 - theta2), cos(theta1 - theta2))` from the legs' sines and cosines, for any
+/// [`Real`] (the scalar [`CompassTrig`] and the batch path's lanes share this code).
+#[inline(always)]
+pub fn difference_trig<T: Real>(s1: T, c1: T, s2: T, c2: T) -> (T, T) {
+    (s1 * c2 - c1 * s2, c1 * c2 + s1 * s2)
+}
+
+/// The constants of Eq. 1 for the closed-form solve ([`accelerations`]): the model's derived
+/// constants, one walker's (`f64`) or one per lane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Eq1Coeffs<T> {
+    /// `M11 = m_h l² + m a² + m l²`.
+    pub m11: T,
+    /// `M22 = m b²`.
+    pub m22: T,
+    /// `m b l`.
+    pub mbl: T,
+    /// `K = m_h l + m a + m l`.
+    pub k: T,
+    /// `m b`.
+    pub mb: T,
+    /// Gravity, m/s².
+    pub g: T,
+}
+
+/// The constants of the ground reaction ([`reaction`]), one walker's or one per lane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReactionCoeffs<T> {
+    /// `K = m_h l + m a + m l`.
+    pub k: T,
+    /// `m b`.
+    pub mb: T,
+    /// `(m_h + 2 m) g`, N.
+    pub weight: T,
+    /// `sin(phi)` of the surface.
+    pub sin_phi: T,
+    /// `cos(phi)` of the surface.
+    pub cos_phi: T,
+}
+
+/// The ground reaction `R = Σ m_i a_i + (m_h + 2m) g ŷ` ([`CompassModel::ground_reaction_with`])
+/// for any [`Real`]: `(R_x, R_y, R_t, R_n)` from the legs' trig, rates and accelerations.
+#[inline(always)]
+pub fn reaction<T: Real>(
+    c: &ReactionCoeffs<T>,
+    (s1, c1, s2, c2): (T, T, T, T),
+    (w1, w2): (T, T),
+    (dd1, dd2): (T, T),
+) -> (T, T, T, T) {
+    // `a_i = n(theta_i) ddtheta_i - e(theta_i) dtheta_i²`, the acceleration of leg i's unit vector.
+    let (q1, q2) = (w1 * w1, w2 * w2);
+    let (a1x, a1y) = (c1 * dd1 - s1 * q1, -s1 * dd1 - c1 * q1);
+    let (a2x, a2y) = (c2 * dd2 - s2 * q2, -s2 * dd2 - c2 * q2);
+    // `K a1 - m b a2 + (0, weight)`, the x component plus an exact 0 as the vector sum has it.
+    let wx = a1x * c.k - a2x * c.mb + T::splat(0.0);
+    let wy = a1y * c.k - a2y * c.mb + c.weight;
+    // Surface tangent (cos phi, -sin phi), normal (sin phi, cos phi), as in `ground_reaction`.
+    let (s, co) = (c.sin_phi, c.cos_phi);
+    (wx, wy, wx * co - wy * s, wx * s + wy * co)
+}
+
+/// Eq. 1, `ddtheta = M⁻¹ (S u - C dtheta - g)`, with `M`, `C dtheta` and `g` of Eq. 2 written out
+/// from the trig of the configuration, for any [`Real`]: [`CompassModel::forward_dynamics_with`]
+/// for one walker, the batch path for several in lanes, the same operations in the same order.
+#[inline(always)]
+pub fn accelerations<T: Real>(
+    c: &Eq1Coeffs<T>,
+    (s1, s2, s12, c12): (T, T, T, T),
+    (w1, w2): (T, T),
+    (u1, u2): (T, T),
+) -> (T, T) {
+    // Eq. 2: M12 = M21 = -m b l cos(theta1 - theta2); C dtheta = m b l sin(theta1 - theta2)
+    // [-dtheta2², dtheta1²]; g(theta) = [-K g sin(theta1), m b g sin(theta2)].
+    let m12 = -c.mbl * c12;
+    let s = c.mbl * s12;
+    let bias1 = -s * w2 * w2 + -c.k * c.g * s1;
+    let bias2 = s * w1 * w1 + c.mb * c.g * s2;
+    // Eq. 1 with S u = [u1 + u2, -u2] (Eq. 3). `1 / det M` depends on the angles only, so it
+    // is ready before the inputs are: the divide is off the stage's critical path.
+    let r1 = (u1 + u2) - bias1;
+    let r2 = -u2 - bias2;
+    let inv_det = T::splat(1.0) / (c.m11 * c.m22 - m12 * m12);
+    (
+        (c.m22 * r1 - m12 * r2) * inv_det,
+        (c.m11 * r2 - m12 * r1) * inv_det,
+    )
 }
 
 /// One fused evaluation of Eq. 1 ([`CompassModel::dynamics`]): the trig it used and the
@@ -446,23 +536,26 @@ impl CompassModel {
         x: &CompassState,
         u: &Vector2<f64>,
     ) -> Vector2<f64> {
-        let (w1, w2) = (x.dtheta[0], x.dtheta[1]);
-        let g = self.p.g;
-        // Eq. 2: M12 = M21 = -m b l cos(theta1 - theta2); C dtheta = m b l sin(theta1 - theta2)
-        // [-dtheta2², dtheta1²]; g(theta) = [-K g sin(theta1), m b g sin(theta2)].
-        let m12 = -self.mbl * tr.c12;
-        let s = self.mbl * tr.s12;
-        let bias1 = -s * w2 * w2 + -self.k * g * tr.s1;
-        let bias2 = s * w1 * w1 + self.mb * g * tr.s2;
-        // Eq. 1 with S u = [u1 + u2, -u2] (Eq. 3). `1 / det M` depends on the angles only, so it
-        // is ready before the inputs are: the divide is off the stage's critical path.
-        let r1 = (u[0] + u[1]) - bias1;
-        let r2 = -u[1] - bias2;
-        let inv_det = 1.0 / (self.m11 * self.m22 - m12 * m12);
-        Vector2::new(
-            (self.m22 * r1 - m12 * r2) * inv_det,
-            (self.m11 * r2 - m12 * r1) * inv_det,
-        )
+        let (a1, a2) = accelerations(
+            &self.eq1_coeffs(),
+            (tr.s1, tr.s2, tr.s12, tr.c12),
+            (x.dtheta[0], x.dtheta[1]),
+            (u[0], u[1]),
+        );
+        Vector2::new(a1, a2)
+    }
+
+    /// The constants of Eq. 1 ([`accelerations`]).
+    #[inline(always)]
+    pub fn eq1_coeffs(&self) -> Eq1Coeffs<f64> {
+        Eq1Coeffs {
+            m11: self.m11,
+            m22: self.m22,
+            mbl: self.mbl,
+            k: self.k,
+            mb: self.mb,
+            g: self.p.g,
+        }
     }
 
     /// [`crate::contact::ground_reaction`] from the trig of `x.theta`. The walker's
@@ -476,16 +569,28 @@ impl CompassModel {
         x: &CompassState,
         ddtheta: &Vector2<f64>,
     ) -> GroundReaction {
-        let (q1, q2) = (x.dtheta[0] * x.dtheta[0], x.dtheta[1] * x.dtheta[1]);
-        let a1 = Vector2::new(tr.c1 * ddtheta[0] - tr.s1 * q1, -tr.s1 * ddtheta[0] - tr.c1 * q1);
-        let a2 = Vector2::new(tr.c2 * ddtheta[1] - tr.s2 * q2, -tr.s2 * ddtheta[1] - tr.c2 * q2);
-        let world = a1 * self.k - a2 * self.mb + Vector2::new(0.0, self.total_mass() * self.p.g);
-        let (s, c) = (self.sin_phi, self.cos_phi);
-        // Surface tangent (cos phi, -sin phi), normal (sin phi, cos phi), as in `ground_reaction`.
+        let r = reaction(
+            &self.reaction_coeffs(),
+            (tr.s1, tr.c1, tr.s2, tr.c2),
+            (x.dtheta[0], x.dtheta[1]),
+            (ddtheta[0], ddtheta[1]),
+        );
         GroundReaction {
-            world,
-            r_t: world[0] * c - world[1] * s,
-            r_n: world[0] * s + world[1] * c,
+            world: Vector2::new(r.0, r.1),
+            r_t: r.2,
+            r_n: r.3,
+        }
+    }
+
+    /// The constants of the ground reaction ([`reaction`]).
+    #[inline(always)]
+    pub fn reaction_coeffs(&self) -> ReactionCoeffs<f64> {
+        ReactionCoeffs {
+            k: self.k,
+            mb: self.mb,
+            weight: self.total_mass() * self.p.g,
+            sin_phi: self.sin_phi,
+            cos_phi: self.cos_phi,
         }
     }
 

@@ -5,10 +5,10 @@
 //! iterated until the state comes within `conv_tol` of a point of the attracting cycle (converged,
 //! early exit), the walker falls (how many steps, and why), or `max_steps` pass (undecided).
 
-use super::bifurcation::{StepFail, StepMap};
+use super::bifurcation::{MapSource, StepFail, StepMap};
 use super::period::distance;
 use super::{invalid, AnalysisError, Control};
-use crate::poincare::SectionPoint;
+use crate::poincare::{Return, SectionPoint};
 use rayon::prelude::*;
 
 /// Settings of a basin map.
@@ -110,32 +110,111 @@ pub fn cell_point(cfg: &BasinConfig, fixed: (usize, f64), i: usize, j: usize) ->
 }
 
 /// The walk from one cell, tested against the points of the cycle.
-pub fn fate<M: StepMap + ?Sized>(
+pub fn fate<M: StepMap>(
     m: &M,
     cycle: &[SectionPoint],
     x0: &SectionPoint,
     cfg: &BasinConfig,
     stop: &mut dyn FnMut() -> bool,
 ) -> Fate {
-    let near = |x: &SectionPoint| cycle.iter().any(|c| distance(x, c) <= cfg.conv_tol);
-    if near(x0) {
-        return Fate::Converged { steps: 0 };
-    }
-    let mut x = *x0;
-    for n in 0..cfg.max_steps {
-        match m.step(&x, stop) {
-            Ok(r) => x = r.x_next,
-            Err(StepFail::Fell(why)) => return Fate::Fell { steps: n, why },
-            Err(StepFail::Interrupted) => return Fate::NotComputed,
-        }
-        if near(&x) {
-            return Fate::Converged { steps: n + 1 };
-        }
-    }
-    Fate::Undecided
+    fates(m, cycle, &[*x0], cfg, stop)
+        .pop()
+        .unwrap_or(Fate::NotComputed)
 }
 
-/// Checks the settings; returns the third coordinate's index and value.
+/// [`fate`] of several cells at once ([`StepMap::drive`]: the walkers' steps in SIMD lanes, a
+/// cell's next step taken as soon as its last one ends). Each fate is what its own [`fate`]
+/// gives.
+pub fn fates<M: StepMap>(
+    m: &M,
+    cycle: &[SectionPoint],
+    x0s: &[SectionPoint],
+    cfg: &BasinConfig,
+    stop: &mut dyn FnMut() -> bool,
+) -> Vec<Fate> {
+    let mut src = Cells {
+        m,
+        cycle,
+        cfg,
+        x0s,
+        started: 0,
+        x: x0s.to_vec(),
+        n: vec![0; x0s.len()],
+        ready: std::collections::VecDeque::with_capacity(M::BATCH),
+        out: vec![Fate::NotComputed; x0s.len()],
+    };
+    M::drive(&mut src, stop);
+    src.out
+}
+
+/// The source of [`fates`]: every cell's state and steps, the cells ready for their next step.
+struct Cells<'a, M> {
+    m: &'a M,
+    cycle: &'a [SectionPoint],
+    cfg: &'a BasinConfig,
+    x0s: &'a [SectionPoint],
+    /// Cells begun so far (in order).
+    started: usize,
+    x: Vec<SectionPoint>,
+    n: Vec<u32>,
+    ready: std::collections::VecDeque<usize>,
+    out: Vec<Fate>,
+}
+
+impl<M> Cells<'_, M> {
+    fn near(&self, x: &SectionPoint) -> bool {
+        self.cycle.iter().any(|c| distance(x, c) <= self.cfg.conv_tol)
+    }
+}
+
+impl<M: StepMap> MapSource<M> for Cells<'_, M> {
+    type Tag = usize;
+    fn next(&mut self) -> Option<(usize, usize, SectionPoint)> {
+        loop {
+            if let Some(i) = self.ready.pop_front() {
+                return Some((i, 0, self.x[i]));
+            }
+            let i = self.started;
+            if i == self.x0s.len() {
+                return None;
+            }
+            self.started += 1;
+            if self.near(&self.x0s[i]) {
+                self.out[i] = Fate::Converged { steps: 0 };
+            } else if self.cfg.max_steps == 0 {
+                self.out[i] = Fate::Undecided;
+            } else {
+                self.ready.push_back(i);
+            }
+        }
+    }
+    fn map(&self, _: usize) -> &M {
+        self.m
+    }
+    fn done(&mut self, i: usize, r: Result<Return, StepFail>) {
+        let n = self.n[i];
+        self.out[i] = match r {
+            Ok(r) => {
+                self.x[i] = r.x_next;
+                self.n[i] = n + 1;
+                if self.near(&r.x_next) {
+                    Fate::Converged { steps: n + 1 }
+                } else if n + 1 == self.cfg.max_steps {
+                    Fate::Undecided
+                } else {
+                    self.ready.push_back(i);
+                    return;
+                }
+            }
+            Err(StepFail::Fell(why)) => Fate::Fell { steps: n, why },
+            Err(StepFail::Interrupted) => Fate::NotComputed,
+        };
+    }
+}
+
+/// Cells per block of [`cells`] (a thread's share at a time, walked on the batch's lanes).
+const BLOCK: usize = 64;
+
 fn check(cycle: &[SectionPoint], cfg: &BasinConfig) -> Result<(usize, f64), AnalysisError> {
     let [a, b] = cfg.axes;
     if a > 2 || b > 2 || a == b {
@@ -167,7 +246,7 @@ fn check(cycle: &[SectionPoint], cfg: &BasinConfig) -> Result<(usize, f64), Anal
 ///
 /// # Errors
 /// As [`basin`]; [`AnalysisError::Invalid`] for a range beyond the grid.
-pub fn cells<M: StepMap + ?Sized>(
+pub fn cells<M: StepMap>(
     m: &M,
     cycle: &[SectionPoint],
     cfg: &BasinConfig,
@@ -182,18 +261,21 @@ pub fn cells<M: StepMap + ?Sized>(
             format!("{range:?} is not within the {} cells", nx * cfg.ys.len()),
         ));
     }
-    Ok(range
-        .into_par_iter()
-        // Neighbouring cells cost alike (a fall region, the basin's interior): small batches
-        // keep the threads' shares even.
-        .with_min_len(16)
-        .map(|c| {
+    let cells: Vec<usize> = range.collect();
+    Ok(cells
+        // Neighbouring cells cost alike (a fall region, the basin's interior): small blocks keep
+        // the threads' shares even, and each block walks on the batch's lanes ([`fates`]).
+        .par_chunks(BLOCK)
+        .flat_map_iter(|block| {
             if (ctl.stop)() {
-                return Fate::NotComputed;
+                return vec![Fate::NotComputed; block.len()];
             }
-            let x0 = cell_point(cfg, fixed, c % nx, c / nx);
-            let f = fate(m, cycle, &x0, cfg, &mut ctl.stopper());
-            (ctl.progress)(1);
+            let x0s: Vec<SectionPoint> = block
+                .iter()
+                .map(|&c| cell_point(cfg, fixed, c % nx, c / nx))
+                .collect();
+            let f = fates(m, cycle, &x0s, cfg, &mut ctl.stopper());
+            (ctl.progress)(block.len() as u64);
             f
         })
         .collect())
@@ -204,7 +286,7 @@ pub fn cells<M: StepMap + ?Sized>(
 ///
 /// # Errors
 /// [`AnalysisError::Invalid`] for bad axes, empty or non-finite grids, or a bad tolerance.
-pub fn basin<M: StepMap + ?Sized>(
+pub fn basin<M: StepMap>(
     m: &M,
     cycle: &[SectionPoint],
     cfg: &BasinConfig,

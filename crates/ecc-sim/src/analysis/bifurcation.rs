@@ -24,7 +24,12 @@
 use super::period::{self, Regime};
 use super::{fail_text, invalid, step_config, AnalysisError, Control, Study};
 use crate::poincare::{self, MapError, Return, SectionPoint};
-use crate::walker::WalkerModel;
+use crate::walker::{Sim, SimBatch, Walker, WalkerModel};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+/// How long a thread with nothing to walk sleeps before it asks again (a head takes milliseconds).
+const WAIT: std::time::Duration = std::time::Duration::from_micros(200);
 use nalgebra::{Complex, Matrix3};
 use rayon::prelude::*;
 
@@ -51,6 +56,46 @@ pub trait StepMap: Sync {
     /// # Errors
     /// [`StepFail`] when it does not return.
     fn step(&self, x: &SectionPoint, stop: &mut dyn FnMut() -> bool) -> Result<Return, StepFail>;
+    /// How many steps [`Self::drive`] walks at a time (1: one by one).
+    const BATCH: usize = 1;
+    /// Walks every step `src` hands out, each as [`Self::step`] would, as many at a time as the
+    /// map allows (the walkers': [`poincare::drive_steps`], in SIMD lanes); by default one by
+    /// one.
+    fn drive<Src: MapSource<Self>>(src: &mut Src, stop: &mut dyn FnMut() -> bool)
+    where
+        Self: Sized,
+    {
+        loop {
+            while let Some((tag, i, x)) = src.next() {
+                let r = src.map(i).step(&x, stop);
+                src.done(tag, r);
+            }
+            if !src.waiting() {
+                return;
+            }
+            std::thread::sleep(WAIT);
+        }
+    }
+}
+
+/// Steps of maps to walk, for [`StepMap::drive`]: handed out one at a time (tag, which map, from
+/// where), told how each ended. A source that answers a step with the next one of the same walk
+/// keeps the batch's lanes full.
+pub trait MapSource<Mp> {
+    /// What the source knows a step by.
+    type Tag: Copy;
+    /// The next step to start, `None` when there is none now (more may come once a running step
+    /// is done).
+    fn next(&mut self) -> Option<(Self::Tag, usize, SectionPoint)>;
+    /// Map `i` (as named by [`Self::next`]; valid while that step runs).
+    fn map(&self, i: usize) -> &Mp;
+    /// Step `tag` ended with `r`.
+    fn done(&mut self, tag: Self::Tag, r: Result<Return, StepFail>);
+    /// Whether steps will come that another thread's work has yet to make ready (asked when
+    /// none runs and [`Self::next`] has none: the driver then waits instead of ending).
+    fn waiting(&self) -> bool {
+        false
+    }
 }
 
 /// A one-parameter family of step maps.
@@ -141,6 +186,72 @@ impl<S: Study> StepMap for WalkerMap<S> {
         let s = &self.scenario;
         poincare::return_map_interruptible(s.model(), s.controller(), &self.cfg, x, stop)
             .map_err(|e| step_fail(&e))
+    }
+    const BATCH: usize = <<<S::Model as Walker<S::Ctrl>>::Sim as Sim>::Batch as SimBatch>::WIDTH;
+    fn drive<Src: MapSource<Self>>(src: &mut Src, stop: &mut dyn FnMut() -> bool) {
+        let (tag, i, x) = loop {
+            match src.next() {
+                Some(first) => break first,
+                None if src.waiting() => std::thread::sleep(WAIT),
+                None => return,
+            }
+        };
+        // The batch runs on the first map's integrator settings; a map with others (not a member
+        // of the same family) is stepped on its own.
+        let cfg = src.map(i).cfg;
+        let mut walk = Walks {
+            src,
+            cfg,
+            first: Some((tag, i, x)),
+        };
+        poincare::drive_steps(&mut walk, &cfg, stop);
+    }
+}
+
+/// A [`MapSource`] of walker maps as the [`poincare::StepSource`] of [`poincare::drive_steps`].
+struct Walks<'a, S: Study, Src: MapSource<WalkerMap<S>>> {
+    src: &'a mut Src,
+    cfg: crate::SimConfig,
+    /// The step taken from `src` to learn the settings, handed out first.
+    first: Option<(Src::Tag, usize, SectionPoint)>,
+}
+
+impl<S: Study, Src: MapSource<WalkerMap<S>>> poincare::StepSource<S::Model, S::Ctrl> for Walks<'_, S, Src> {
+    type Tag = Src::Tag;
+    fn next(&mut self) -> Option<(Self::Tag, S::Model, S::Ctrl, <S::Model as WalkerModel>::State)> {
+        loop {
+            let (tag, i, x) = match self.first.take() {
+                Some(f) => f,
+                None => self.src.next()?,
+            };
+            let m = self.src.map(i);
+            if m.cfg == self.cfg {
+                let s = &m.scenario;
+                return Some((
+                    tag,
+                    *s.model(),
+                    s.controller().clone(),
+                    s.model().state_from_section(&x),
+                ));
+            }
+            let r = m.step(&x, &mut || false);
+            self.src.done(tag, r);
+        }
+    }
+    fn waiting(&self) -> bool {
+        self.src.waiting()
+    }
+    fn done(
+        &mut self,
+        tag: Self::Tag,
+        r: Result<poincare::StateReturn<<S::Model as WalkerModel>::State>, poincare::MapErrorOf<S::Model>>,
+    ) {
+        let r = r.map(|r| Return {
+            x_next: <S::Model as WalkerModel>::section_of(&r.post),
+            period: r.period,
+            length: r.length,
+        });
+        self.src.done(tag, r.map_err(|e| step_fail(&e)));
     }
 }
 
@@ -341,13 +452,67 @@ fn kfold<M: StepMap + ?Sized>(
     iterate(m, x, k, stop).map(|r| r.0)
 }
 
+/// [`kfold`] from each of `xs`, the walks side by side ([`StepMap::drive`]: a finite-difference
+/// Jacobian's columns in the lanes of one batch).
+fn kfolds<M: StepMap, const N: usize>(
+    m: &M,
+    xs: &[SectionPoint; N],
+    k: u32,
+    stop: &mut dyn FnMut() -> bool,
+) -> [Result<SectionPoint, StepFail>; N] {
+    let mut src = Chains {
+        m,
+        x: *xs,
+        left: [k; N],
+        busy: [false; N],
+        fail: core::array::from_fn(|_| None),
+    };
+    M::drive(&mut src, stop);
+    core::array::from_fn(|i| match src.fail[i].take() {
+        Some(e) => Err(e),
+        None if src.left[i] == 0 => Ok(src.x[i]),
+        None => Err(StepFail::Interrupted),
+    })
+}
+
+/// The source of [`kfolds`]: each walk's state, steps left, and how it failed.
+struct Chains<'a, M, const N: usize> {
+    m: &'a M,
+    x: [SectionPoint; N],
+    left: [u32; N],
+    busy: [bool; N],
+    fail: [Option<StepFail>; N],
+}
+
+impl<M: StepMap, const N: usize> MapSource<M> for Chains<'_, M, N> {
+    type Tag = usize;
+    fn next(&mut self) -> Option<(usize, usize, SectionPoint)> {
+        let i = (0..N).find(|&i| !self.busy[i] && self.left[i] > 0 && self.fail[i].is_none())?;
+        self.busy[i] = true;
+        Some((i, 0, self.x[i]))
+    }
+    fn map(&self, _: usize) -> &M {
+        self.m
+    }
+    fn done(&mut self, i: usize, r: Result<Return, StepFail>) {
+        self.busy[i] = false;
+        match r {
+            Ok(r) => {
+                self.x[i] = r.x_next;
+                self.left[i] -= 1;
+            }
+            Err(e) => self.fail[i] = Some(e),
+        }
+    }
+}
+
 /// The period-k orbit through (near) `guess`: Newton on `F^k(x) - x` with forward-difference
 /// Jacobians and halving line search, then `∇F^k` by central differences and its eigenvalues.
 /// Unstable orbits are found as well as stable ones.
 ///
 /// # Errors
 /// [`OrbitError`] when a step does not return or Newton does not converge.
-pub fn periodic_orbit<M: StepMap + ?Sized>(
+pub fn periodic_orbit<M: StepMap>(
     m: &M,
     guess: &SectionPoint,
     k: u32,
@@ -365,10 +530,18 @@ pub fn periodic_orbit<M: StepMap + ?Sized>(
         }
         it += 1;
         let mut a = Matrix3::zeros();
-        for c in 0..3 {
-            let mut xp = x;
-            xp[c] += d;
-            a.set_column(c, &((kfold(m, &xp, k, stop)? - fx) / d));
+        let cols = kfolds::<M, 3>(
+            m,
+            &core::array::from_fn(|c| {
+                let mut xp = x;
+                xp[c] += d;
+                xp
+            }),
+            k,
+            stop,
+        );
+        for (c, col) in cols.into_iter().enumerate() {
+            a.set_column(c, &((col? - fx) / d));
         }
         a -= Matrix3::identity();
         let Some(dx) = a.lu().solve(&(-r)) else {
@@ -395,14 +568,23 @@ pub fn periodic_orbit<M: StepMap + ?Sized>(
         }
     }
     let mut j = Matrix3::zeros();
+    // Columns in order, each + then -: [x + d e0, x - d e0, x + d e1, ...].
+    let cols = kfolds::<M, 6>(
+        m,
+        &core::array::from_fn(|i| {
+            let mut xs = x;
+            xs[i / 2] += if i % 2 == 0 { d } else { -d };
+            xs
+        }),
+        k,
+        stop,
+    );
+    let mut cols = cols.into_iter();
     for c in 0..3 {
-        let mut xp = x;
-        let mut xm = x;
-        xp[c] += d;
-        xm[c] -= d;
-        let fp = kfold(m, &xp, k, stop)?;
-        let fm = kfold(m, &xm, k, stop)?;
-        j.set_column(c, &((fp - fm) / (2.0 * d)));
+        let (Some(fp), Some(fm)) = (cols.next(), cols.next()) else {
+            unreachable!("six columns")
+        };
+        j.set_column(c, &((fp? - fm?) / (2.0 * d)));
     }
     let (multipliers, _) = poincare::spectrum(&j);
     let (_, duration, points) = iterate(m, &x, k, stop)?;
@@ -440,7 +622,7 @@ impl core::fmt::Display for CycleError {
 /// # Errors
 /// [`CycleError::NotFound`] saying why (the walker fell, the window is not periodic, or Newton
 /// failed); [`CycleError::Interrupted`] when `stop` said yes.
-pub fn attractor<M: StepMap + ?Sized>(
+pub fn attractor<M: StepMap>(
     m: &M,
     cfg: &BifurcationConfig,
     stop: &mut dyn FnMut() -> bool,
@@ -515,49 +697,426 @@ fn walk_value<F: Family>(
     value: f64,
     from: Option<SectionPoint>,
     cfg: &BifurcationConfig,
-    stop: &mut dyn FnMut() -> bool,
+    ctl: &Control,
 ) -> Row {
-    let row = |status| Row {
-        value,
-        status,
-        points: Vec::new(),
+    let values = [value];
+    let chunks = [(from, &values[..])];
+    let next = AtomicUsize::new(0);
+    walk_chunks(f, &chunks, None, &next, cfg, ctl, 1)
+        .pop()
+        .and_then(|(_, mut rows)| rows.pop())
+        .unwrap_or_else(|| not_computed(value))
+}
+
+/// Walks the chunks taken from `chunks` (the next one not yet begun, by `next`, shared by the
+/// threads), each value of a chunk in order from the last state that walked before it in the
+/// chunk (`chunks[c].0`, or the scenario's start when none), on up to `slots` lanes: the
+/// chunks' rows, with their indices.
+///
+/// With a `spine`, the chunks' starts are the ends of its heads, walked by whichever thread
+/// claims the spine first, on one of its lanes beside the chunks: chunk `c` begins once head `c`
+/// has ended (the other threads wait for it).
+fn walk_chunks<F: Family>(
+    f: &F,
+    chunks: &[(Option<SectionPoint>, &[f64])],
+    spine: Option<&Spine>,
+    next: &AtomicUsize,
+    cfg: &BifurcationConfig,
+    ctl: &Control,
+    slots: usize,
+) -> Vec<(usize, Vec<Row>)> {
+    let mut src = Chunks {
+        f,
+        chunks,
+        spine,
+        next,
+        cfg,
+        ctl,
+        slots: (0..slots.max(1)).map(|_| Slot::Idle).collect(),
+        done: Vec::new(),
     };
-    let m = match f.member(value) {
-        Ok(m) => m,
-        Err(why) => return row(RowStatus::Invalid(why)),
-    };
-    let fell = |after, e: StepFail| match e {
+    F::Member::drive(&mut src, &mut ctl.stopper());
+    // After a stop: what a slot had yet to walk is not computed (a spine's heads published as
+    // such, so that no thread waits for them).
+    for k in 0..src.slots.len() {
+        match core::mem::replace(&mut src.slots[k], Slot::Retired) {
+            Slot::Chunk { c, mut rows, .. } => {
+                rows.extend(src.chunks[c].1[rows.len()..].iter().map(|&v| not_computed(v)));
+                src.done.push((c, rows));
+            }
+            Slot::Spine { j, .. } => {
+                if let Some(sp) = src.spine {
+                    for &v in &sp.heads[j..] {
+                        sp.rows
+                            .lock()
+                            .unwrap_or_else(std::sync::PoisonError::into_inner)
+                            .push((not_computed(v), None));
+                        sp.ended.fetch_add(1, Ordering::AcqRel);
+                    }
+                }
+            }
+            Slot::Idle | Slot::Retired => {}
+        }
+    }
+    src.done
+}
+
+/// The rows of every chunk from what the threads walked: a chunk no thread began (after a stop)
+/// is not computed.
+fn chunk_rows(
+    chunks: &[(Option<SectionPoint>, &[f64])],
+    mut walked: Vec<(usize, Vec<Row>)>,
+) -> Vec<Vec<Row>> {
+    walked.sort_by_key(|(c, _)| *c);
+    let mut walked = walked.into_iter().peekable();
+    (0..chunks.len())
+        .map(|c| match walked.next_if(|(w, _)| *w == c) {
+            Some((_, rows)) => rows,
+            None => chunks[c].1.iter().map(|&v| not_computed(v)).collect(),
+        })
+        .collect()
+}
+
+/// The source of [`walk_chunks`]: per slot, the chunk it walks and the value in it.
+struct Chunks<'a, F: Family> {
+    f: &'a F,
+    chunks: &'a [(Option<SectionPoint>, &'a [f64])],
+    spine: Option<&'a Spine<'a>>,
+    next: &'a AtomicUsize,
+    cfg: &'a BifurcationConfig,
+    ctl: &'a Control<'a>,
+    slots: Vec<Slot<F::Member>>,
+    done: Vec<(usize, Vec<Row>)>,
+}
+
+/// The chunk heads of [`rows`], walked in sequence (each from the end of the head before it) on
+/// one lane of the thread that claims them, while the other lanes walk the chunks whose heads
+/// have ended: [`skeleton`] overlapped with [`fill`].
+struct Spine<'a> {
+    heads: &'a [f64],
+    claimed: AtomicBool,
+    /// Heads ended so far (their rows and ends written before this is raised).
+    ended: AtomicUsize,
+    /// Per ended head: its row, and the state its chunk starts from.
+    rows: Mutex<Vec<(Row, Option<SectionPoint>)>>,
+}
+
+/// What one lane of [`Chunks`] does.
+enum Slot<Mp> {
+    /// Nothing yet: takes the next chunk.
+    Idle,
+    /// Walking the spine's head `j`, from `last` (the previous head's end; retried from the
+    /// scenario's start once, `retried`, when that falls).
+    Spine {
+        j: usize,
+        last: Option<SectionPoint>,
+        retried: bool,
+        walk: Option<Walk<Mp>>,
+    },
+    /// Walking chunk `c`: its rows so far, the state the next value starts from, and the value
+    /// being walked (`None` between values).
+    Chunk {
+        c: usize,
+        rows: Vec<Row>,
+        prev: Option<SectionPoint>,
+        walk: Option<Walk<Mp>>,
+    },
+    /// No chunk left.
+    Retired,
+}
+
+impl<Mp> Slot<Mp> {
+    fn walk_slot(&mut self) -> Option<&mut Option<Walk<Mp>>> {
+        match self {
+            Slot::Chunk { walk, .. } | Slot::Spine { walk, .. } => Some(walk),
+            Slot::Idle | Slot::Retired => None,
+        }
+    }
+    fn walk_mut(&mut self) -> Option<&mut Walk<Mp>> {
+        match self {
+            Slot::Chunk { walk, .. } | Slot::Spine { walk, .. } => walk.as_mut(),
+            Slot::Idle | Slot::Retired => None,
+        }
+    }
+}
+
+/// One value's walk: its map, state, steps so far, recorded window, and whether a step runs.
+struct Walk<Mp> {
+    member: Mp,
+    x: SectionPoint,
+    n: u32,
+    points: Vec<Return>,
+    busy: bool,
+}
+
+impl<F: Family> Chunks<'_, F> {
+    /// Brings slot `k` to a value ready to step (taking values and chunks as they end), or
+    /// retires it. Values that need no step (invalid, fell at the start, stopped) get their rows
+    /// here.
+    fn ready(&mut self, k: usize) -> bool {
+        loop {
+            match &mut self.slots[k] {
+                Slot::Retired => return false,
+                Slot::Idle => {
+                    if let Some(sp) = self.spine {
+                        // A load first: an idle lane asks every round, and a write each time would
+                        // bounce the line between the cores.
+                        if !sp.claimed.load(Ordering::Acquire) && !sp.claimed.swap(true, Ordering::AcqRel) {
+                            self.slots[k] = Slot::Spine {
+                                j: 0,
+                                last: None,
+                                retried: false,
+                                walk: None,
+                            };
+                            continue;
+                        }
+                    }
+                    let Some((c, start)) = self.take_chunk() else {
+                        return false;
+                    };
+                    self.slots[k] = match self.chunks.get(c) {
+                        Some((_, values)) => Slot::Chunk {
+                            c,
+                            rows: Vec::with_capacity(values.len()),
+                            prev: start,
+                            walk: None,
+                        },
+                        None => Slot::Retired,
+                    };
+                }
+                Slot::Spine {
+                    j,
+                    last,
+                    retried,
+                    walk,
+                } => {
+                    if let Some(w) = walk {
+                        return !w.busy;
+                    }
+                    let sp = self.spine.expect("a spine slot has a spine");
+                    let Some(&value) = sp.heads.get(*j) else {
+                        self.slots[k] = Slot::Idle;
+                        continue;
+                    };
+                    let from = if *retried { None } else { *last };
+                    match self.begin(value, from) {
+                        Ok(w) => {
+                            if let Some(slot) = self.slots[k].walk_slot() {
+                                *slot = Some(w);
+                            }
+                        }
+                        Err(row) => self.end_head(k, row),
+                    }
+                }
+                Slot::Chunk { c, rows, prev, walk } => {
+                    if let Some(w) = walk {
+                        return !w.busy;
+                    }
+                    let values = self.chunks[*c].1;
+                    let Some(&value) = values.get(rows.len()) else {
+                        let (c, rows) = (*c, core::mem::take(rows));
+                        self.done.push((c, rows));
+                        self.slots[k] = Slot::Idle;
+                        continue;
+                    };
+                    let from = *prev;
+                    match self.begin(value, from) {
+                        Ok(w) => {
+                            if let Some(slot) = self.slots[k].walk_slot() {
+                                *slot = Some(w);
+                            }
+                        }
+                        Err(row) => {
+                            if let Slot::Chunk { rows, .. } = &mut self.slots[k] {
+                                rows.push(row);
+                            }
+                            (self.ctl.progress)(1);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The walk of `value` from `from` (the member's start when `None`), or its row when it
+    /// needs no step (stopped, invalid, fell at the start).
+    fn begin(&self, value: f64, from: Option<SectionPoint>) -> Result<Walk<F::Member>, Row> {
+        let row = |status| Row {
+            value,
+            status,
+            points: Vec::new(),
+        };
+        if (self.ctl.stop)() {
+            return Err(not_computed(value));
+        }
+        let m = self.f.member(value).map_err(|why| row(RowStatus::Invalid(why)))?;
+        let x = match from {
+            Some(x) => x,
+            None => m.start(&mut self.ctl.stopper()).map_err(|e| row(fell(0, e)))?,
+        };
+        Ok(Walk {
+            member: m,
+            x,
+            n: 0,
+            points: Vec::with_capacity(self.cfg.window as usize),
+            busy: false,
+        })
+    }
+
+    /// The next chunk not yet begun whose start is known, and its start (`None` when there is
+    /// none now: all begun, or the next one's head has not ended yet).
+    fn take_chunk(&self) -> Option<(usize, Option<SectionPoint>)> {
+        loop {
+            let c = self.next.load(Ordering::Acquire);
+            if c >= self.chunks.len() {
+                // Past the end: the slot retires.
+                return Some((c, None));
+            }
+            let start = match self.spine {
+                None => self.chunks[c].0,
+                Some(sp) => {
+                    if c >= sp.ended.load(Ordering::Acquire) {
+                        return None;
+                    }
+                    sp.rows.lock().unwrap_or_else(std::sync::PoisonError::into_inner)[c].1
+                }
+            };
+            if self
+                .next
+                .compare_exchange(c, c + 1, Ordering::AcqRel, Ordering::Acquire)
+                .is_ok()
+            {
+                return Some((c, start));
+            }
+        }
+    }
+
+    /// Head `j` of spine slot `k` ended with `row`: retried from the scenario's start when it fell
+    /// from the previous head's end, else published (its chunk may begin) and the next head is
+    /// up.
+    fn end_head(&mut self, k: usize, row: Row) {
+        let Slot::Spine {
+            j,
+            last,
+            retried,
+            walk,
+        } = &mut self.slots[k]
+        else {
+            return;
+        };
+        *walk = None;
+        if !*retried && last.is_some() && matches!(row.status, RowStatus::Fell { .. }) {
+            *retried = true;
+            return;
+        }
+        let end = row.points.last().map(|p| p.x_next);
+        if end.is_some() {
+            *last = end;
+        }
+        (*j, *retried) = (*j + 1, false);
+        let sp = self.spine.expect("a spine slot has a spine");
+        sp.rows
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .push((row, end));
+        sp.ended.fetch_add(1, Ordering::AcqRel);
+        (self.ctl.progress)(1);
+    }
+
+    /// Ends slot `k`'s value with `status` (its window in `points`).
+    fn finish(&mut self, k: usize, status: Option<RowStatus>) {
+        let (value, w) = match &mut self.slots[k] {
+            Slot::Chunk { c, rows, walk, .. } => match walk.take() {
+                Some(w) => (self.chunks[*c].1[rows.len()], w),
+                None => return,
+            },
+            Slot::Spine { j, walk, .. } => match (walk.take(), self.spine) {
+                (Some(w), Some(sp)) => (sp.heads[*j], w),
+                _ => return,
+            },
+            Slot::Idle | Slot::Retired => return,
+        };
+        let row = match status {
+            Some(status) => Row {
+                value,
+                status,
+                points: Vec::new(),
+            },
+            None => {
+                let xs: Vec<SectionPoint> = w.points.iter().map(|r| r.x_next).collect();
+                Row {
+                    value,
+                    status: RowStatus::Walking(period::detect(&xs, self.cfg.tol, self.cfg.max_period)),
+                    points: w.points,
+                }
+            }
+        };
+        match &mut self.slots[k] {
+            Slot::Chunk { rows, prev, .. } => {
+                if let Some(p) = row.points.last() {
+                    *prev = Some(p.x_next);
+                }
+                rows.push(row);
+                (self.ctl.progress)(1);
+            }
+            _ => self.end_head(k, row),
+        }
+    }
+}
+
+/// The status of a value whose step `after` did not return.
+fn fell(after: u32, e: StepFail) -> RowStatus {
+    match e {
         StepFail::Fell(why) => RowStatus::Fell { after, why },
         StepFail::Interrupted => RowStatus::NotComputed,
-    };
-    let mut x = match from {
-        Some(x) => x,
-        None => match m.start(stop) {
-            Ok(x) => x,
-            Err(e) => return row(fell(0, e)),
-        },
-    };
-    for n in 0..cfg.transient {
-        match m.step(&x, stop) {
-            Ok(r) => x = r.x_next,
-            Err(e) => return row(fell(n, e)),
-        }
     }
-    let mut points = Vec::with_capacity(cfg.window as usize);
-    for n in 0..cfg.window {
-        match m.step(&x, stop) {
-            Ok(r) => {
-                x = r.x_next;
-                points.push(r);
+}
+
+impl<F: Family> MapSource<F::Member> for Chunks<'_, F> {
+    type Tag = usize;
+    fn next(&mut self) -> Option<(usize, usize, SectionPoint)> {
+        for k in 0..self.slots.len() {
+            if self.ready(k) {
+                if let Some(w) = self.slots[k].walk_mut() {
+                    w.busy = true;
+                    return Some((k, k, w.x));
+                }
             }
-            Err(e) => return row(fell(cfg.transient + n, e)),
+        }
+        None
+    }
+    fn waiting(&self) -> bool {
+        // A chunk whose head another thread has yet to end.
+        self.spine.is_some_and(|sp| {
+            self.next.load(Ordering::Acquire) < self.chunks.len()
+                && sp.ended.load(Ordering::Acquire) < sp.heads.len()
+        })
+    }
+    fn map(&self, i: usize) -> &F::Member {
+        match &self.slots[i] {
+            Slot::Chunk { walk: Some(w), .. } | Slot::Spine { walk: Some(w), .. } => &w.member,
+            _ => unreachable!("map {i} is asked for only while its step runs"),
         }
     }
-    let xs: Vec<SectionPoint> = points.iter().map(|r| r.x_next).collect();
-    Row {
-        value,
-        status: RowStatus::Walking(period::detect(&xs, cfg.tol, cfg.max_period)),
-        points,
+    fn done(&mut self, k: usize, r: Result<Return, StepFail>) {
+        let Some(w) = self.slots[k].walk_mut() else {
+            return;
+        };
+        w.busy = false;
+        let n = w.n;
+        match r {
+            Ok(r) => {
+                w.x = r.x_next;
+                w.n += 1;
+                if n >= self.cfg.transient {
+                    w.points.push(r);
+                }
+                if w.n == self.cfg.transient + self.cfg.window {
+                    self.finish(k, None);
+                }
+            }
+            Err(e) => self.finish(k, Some(fell(n, e))),
+        }
     }
 }
 
@@ -593,7 +1152,6 @@ pub fn check(cfg: &BifurcationConfig, values: &[f64]) -> Result<(), AnalysisErro
 /// scenario's initial state when that falls. Sequential: the spine that makes the chunks
 /// continue one another, at `1 / chunk` of the diagram's work.
 pub fn skeleton<F: Family>(f: &F, heads: &[f64], cfg: &BifurcationConfig, ctl: &Control) -> Vec<Row> {
-    let mut stop = ctl.stopper();
     let mut last: Option<SectionPoint> = None;
     heads
         .iter()
@@ -601,10 +1159,10 @@ pub fn skeleton<F: Family>(f: &F, heads: &[f64], cfg: &BifurcationConfig, ctl: &
             let mut row = if (ctl.stop)() {
                 not_computed(v)
             } else {
-                walk_value(f, v, last, cfg, &mut stop)
+                walk_value(f, v, last, cfg, ctl)
             };
             if last.is_some() && matches!(row.status, RowStatus::Fell { .. }) {
-                row = walk_value(f, v, None, cfg, &mut stop);
+                row = walk_value(f, v, None, cfg, ctl);
             }
             if let Some(p) = row.points.last() {
                 last = Some(p.x_next);
@@ -626,42 +1184,41 @@ fn not_computed(value: f64) -> Row {
 /// The rest of each chunk, in parallel over the chunks: chunk `c` walks its values in order,
 /// each from the last state that walked before it in the chunk (from `chunks[c].0`, the state
 /// its head ended in, at first; the scenario's initial state when there is none).
+///
+/// Each thread walks [`StepMap::BATCH`] chunks side by side (their steps in the lanes of the
+/// batch path, [`StepMap::drive`]), and takes the next chunk not yet begun whenever one of its
+/// chunks ends, so the lanes stay full to the end. Which thread and lane
+/// walk a chunk changes nothing in its rows: they depend on the chunk's start and values only.
 pub fn fill<F: Family>(
     f: &F,
     chunks: &[(Option<SectionPoint>, &[f64])],
     cfg: &BifurcationConfig,
     ctl: &Control,
 ) -> Vec<Vec<Row>> {
-    chunks
-        .par_iter()
-        .map(|(start, values)| {
-            let mut stop = ctl.stopper();
-            let mut prev = *start;
-            values
-                .iter()
-                .map(|&v| {
-                    let row = if (ctl.stop)() {
-                        not_computed(v)
-                    } else {
-                        walk_value(f, v, prev, cfg, &mut stop)
-                    };
-                    if let Some(p) = row.points.last() {
-                        prev = Some(p.x_next);
-                    }
-                    (ctl.progress)(1);
-                    row
-                })
-                .collect()
-        })
-        .collect()
+    let (workers, slots) = shares::<F>(chunks.len());
+    let next = AtomicUsize::new(0);
+    let walked: Vec<(usize, Vec<Row>)> = (0..workers)
+        .into_par_iter()
+        .flat_map_iter(|_| walk_chunks(f, chunks, None, &next, cfg, ctl, slots))
+        .collect();
+    chunk_rows(chunks, walked)
+}
+
+/// How `walks` sequences are shared: threads (rayon's, one per walk at most) and lanes per
+/// thread (the batch's width at most). Cores first: a thread's lanes cost nearly as much half
+/// empty as full, so fewer lanes on more threads is the faster share.
+fn shares<F: Family>(walks: usize) -> (usize, usize) {
+    let workers = rayon::current_num_threads().min(walks).max(1);
+    let slots = F::Member::BATCH.max(1).min(walks.div_ceil(workers)).max(1);
+    (workers, slots)
 }
 
 /// The rows of the diagram of `f` over `values` (no doublings): the chunk heads in sequence
-/// ([`skeleton`]), then the rest of every chunk in parallel ([`fill`]). Each value continues
+/// ([`skeleton`]'s rows) and the rest of every chunk in parallel ([`fill`]'s), the heads on one
+/// lane beside the chunks, a chunk begun as soon as its head has ended. Each value continues
 /// from the value before it, but at the chunk heads, which continue from the previous head:
 /// the branch followed is kept along the whole diagram, and the rows do not depend on the number
-/// of threads. With 2 threads the sequential part is `1 / chunk` of the work (chunk 16: a 1.88×
-/// speed-up at best).
+/// of threads (nor on which thread or lane walks what).
 ///
 /// # Errors
 /// [`AnalysisError`] for invalid settings only.
@@ -673,13 +1230,30 @@ pub fn rows<F: Family>(
 ) -> Result<Vec<Row>, AnalysisError> {
     check(cfg, values)?;
     let heads: Vec<f64> = values.iter().step_by(cfg.chunk).copied().collect();
-    let sk = skeleton(f, &heads, cfg, ctl);
-    let chunks: Vec<(Option<SectionPoint>, &[f64])> = values
-        .chunks(cfg.chunk)
-        .zip(&sk)
-        .map(|(c, h)| (h.points.last().map(|p| p.x_next), &c[1..]))
+    let chunks: Vec<(Option<SectionPoint>, &[f64])> =
+        values.chunks(cfg.chunk).map(|c| (None, &c[1..])).collect();
+    let spine = Spine {
+        heads: &heads,
+        claimed: AtomicBool::new(false),
+        ended: AtomicUsize::new(0),
+        rows: Mutex::new(Vec::with_capacity(heads.len())),
+    };
+    // The spine walks on one lane beside the chunks.
+    let (workers, slots) = shares::<F>(chunks.len() + 1);
+    let next = AtomicUsize::new(0);
+    let walked: Vec<(usize, Vec<Row>)> = (0..workers)
+        .into_par_iter()
+        .flat_map_iter(|_| walk_chunks(f, &chunks, Some(&spine), &next, cfg, ctl, slots))
         .collect();
-    let rest = fill(f, &chunks, cfg, ctl);
+    let rest = chunk_rows(&chunks, walked);
+    let mut sk: Vec<Row> = spine
+        .rows
+        .into_inner()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+        .into_iter()
+        .map(|(h, _)| h)
+        .collect();
+    sk.extend(heads[sk.len()..].iter().map(|&v| not_computed(v)));
     Ok(sk
         .into_iter()
         .zip(rest)

@@ -248,20 +248,27 @@ fn cell<S: Study>(
         }
     }
     if let Some(t) = &cfg.mfpt {
-        // The cell's rollouts in sequence (the cells are the parallel items), each from its own
-        // stream: rollout `i` of cell `idx` is stream `idx << 32 | i`.
+        // The cell's rollouts side by side on the lanes (the cells are the parallel items), each
+        // from its own stream: rollout `i` of cell `idx` is stream `idx << 32 | i`.
         let Some(phi0) = s.param("phi") else {
             out.status = CellStatus::Invalid("the walker has no slope `phi`".into());
             return out;
         };
-        let mut done = Vec::with_capacity(t.rollouts as usize);
-        for i in 0..t.rollouts {
-            let mut rng = terrain::rollout_rng(t.seed, idx, i);
-            match terrain::rollout(&s, &x_star, t.ground, phi0, t.sigma, t.cap, &mut rng, &mut stop) {
-                Some(r) => done.push(r),
-                None => return out,
-            }
-        }
+        let spec = terrain::RolloutSpec {
+            ground: t.ground,
+            phi0,
+            sigma: t.sigma,
+            cap: t.cap,
+        };
+        let mut rngs: Vec<_> = (0..t.rollouts)
+            .map(|i| terrain::rollout_rng(t.seed, idx, i))
+            .collect();
+        let Some(done) = terrain::rollouts_of(&s, &x_star, &spec, &mut rngs, &mut stop)
+            .into_iter()
+            .collect::<Option<Vec<_>>>()
+        else {
+            return out; // stopped
+        };
         m.mfpt = terrain::row(t.sigma, &done, t.config().level).mfpt.mean;
     }
     out.status = CellStatus::Gait;

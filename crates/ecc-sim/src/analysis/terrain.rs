@@ -201,21 +201,125 @@ pub fn rollout<S: Study>(
     rng: &mut ChaCha8Rng,
     stop: &mut dyn FnMut() -> bool,
 ) -> Option<Rollout> {
-    let cfg = step_config(s.sim());
-    let mut x = *start;
-    for n in 0..cap {
-        let z: f64 = StandardNormal.sample(rng);
-        match step_on(s, ground, phi0, sigma, z, &cfg, &x, stop) {
-            Ok(post) => x = post,
-            Err(StepOutcome::Stopped) => return None,
-            Err(StepOutcome::Fell) => return Some(Rollout { steps: n, fell: true }),
+    let spec = RolloutSpec {
+        ground,
+        phi0,
+        sigma,
+        cap,
+    };
+    let mut out = rollouts_of(s, start, &spec, core::slice::from_mut(rng), stop);
+    out.pop().flatten()
+}
+
+/// What every rollout of one batch walks on: the ground, its mean slope `phi0`, its roughness,
+/// and the step cap.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RolloutSpec {
+    /// What changes from step to step.
+    pub ground: Ground,
+    /// The scenario's slope, rad.
+    pub phi0: f64,
+    /// The roughness (rad or m).
+    pub sigma: f64,
+    /// Steps at most.
+    pub cap: u32,
+}
+
+/// [`rollout`] for each generator of `rngs` (each rollout draws its ground from its own), the
+/// rollouts side by side ([`poincare::drive_steps`]: the walkers' steps in SIMD lanes, a
+/// rollout's next step taken as soon as its last one ends). Each result is what its own
+/// [`rollout`] gives; `None` when stopped.
+pub fn rollouts_of<S: Study>(
+    s: &S,
+    start: &<S::Model as WalkerModel>::State,
+    spec: &RolloutSpec,
+    rngs: &mut [ChaCha8Rng],
+    stop: &mut dyn FnMut() -> bool,
+) -> Vec<Option<Rollout>> {
+    let mut src = Rollouts {
+        s,
+        spec,
+        rngs,
+        x: Vec::new(),
+        n: Vec::new(),
+        started: 0,
+        ready: std::collections::VecDeque::new(),
+        out: Vec::new(),
+    };
+    let k = src.rngs.len();
+    (src.x, src.n, src.out) = (vec![*start; k], vec![0; k], vec![None; k]);
+    poincare::drive_steps(&mut src, &step_config(s.sim()), stop);
+    src.out
+}
+
+/// The source of [`rollouts_of`]: each rollout's state, steps so far, and result.
+struct Rollouts<'a, S: Study> {
+    s: &'a S,
+    spec: &'a RolloutSpec,
+    rngs: &'a mut [ChaCha8Rng],
+    x: Vec<<S::Model as WalkerModel>::State>,
+    n: Vec<u32>,
+    /// Rollouts begun so far (in order).
+    started: usize,
+    ready: std::collections::VecDeque<usize>,
+    out: Vec<Option<Rollout>>,
+}
+
+impl<S: Study> poincare::StepSource<S::Model, S::Ctrl> for Rollouts<'_, S> {
+    type Tag = usize;
+    fn next(&mut self) -> Option<(usize, S::Model, S::Ctrl, <S::Model as WalkerModel>::State)> {
+        loop {
+            let i = match self.ready.pop_front() {
+                Some(i) => i,
+                None if self.started < self.rngs.len() => {
+                    self.started += 1;
+                    self.started - 1
+                }
+                None => return None,
+            };
+            // The ground of step `n`: one draw per step, as it is walked.
+            let z: f64 = StandardNormal.sample(&mut self.rngs[i]);
+            let sp = self.spec;
+            match sp.ground.model(self.s, sp.phi0, sp.sigma, z) {
+                Ok(m) => return Some((i, m, self.s.controller().clone(), self.x[i])),
+                // Ground the walker cannot stand on: a fall (`step_on`).
+                Err(_) => {
+                    self.out[i] = Some(Rollout {
+                        steps: self.n[i],
+                        fell: true,
+                    });
+                }
+            }
         }
     }
-    Some(Rollout {
-        steps: cap,
-        fell: false,
-    })
+    fn done(
+        &mut self,
+        i: usize,
+        r: Result<poincare::StateReturn<<S::Model as WalkerModel>::State>, poincare::MapErrorOf<S::Model>>,
+    ) {
+        let n = self.n[i];
+        self.out[i] = match r {
+            Ok(r) => {
+                self.x[i] = r.post;
+                self.n[i] = n + 1;
+                if n + 1 < self.spec.cap {
+                    self.ready.push_back(i);
+                    return;
+                }
+                Some(Rollout {
+                    steps: self.spec.cap,
+                    fell: false,
+                })
+            }
+            Err(MapError::Interrupted) => None,
+            Err(_) => Some(Rollout { steps: n, fell: true }),
+        };
+    }
 }
+
+/// Rollouts per block of [`rollouts`]: a few batches' worth, so that the lanes stay full while
+/// the rollouts of a block end at different steps.
+const BLOCK: usize = 16;
 
 /// The generator of rollout `i` at sigma index `j`.
 pub fn rollout_rng(seed: u64, j: usize, i: u32) -> ChaCha8Rng {
@@ -285,25 +389,31 @@ pub fn rollouts<S: Study>(
         ));
     }
     let n = (range.end - range.start) as usize;
-    let flat: Vec<Option<Rollout>> = (0..cfg.sigmas.len() * n)
-        .into_par_iter()
-        .map(|c| {
-            let (j, i) = (c / n, range.start + (c % n) as u32);
+    // Blocks of rollouts of one sigma, each walked on the batch's lanes ([`rollouts_of`]);
+    // rollouts of one sigma only, so that a block shares its ground.
+    let blocks: Vec<(usize, core::ops::Range<u32>)> = (0..cfg.sigmas.len())
+        .flat_map(|j| {
+            (range.start..range.end)
+                .step_by(BLOCK)
+                .map(move |a| (j, a..(a + BLOCK as u32).min(range.end)))
+        })
+        .collect();
+    let flat: Vec<Option<Rollout>> = blocks
+        .par_iter()
+        .with_max_len(1)
+        .flat_map_iter(|(j, block)| {
             if (ctl.stop)() {
-                return None;
+                return vec![None; block.len()];
             }
-            let mut rng = rollout_rng(cfg.seed, j, i);
-            let r = rollout(
-                s,
-                start,
-                cfg.ground,
+            let spec = RolloutSpec {
+                ground: cfg.ground,
                 phi0,
-                cfg.sigmas[j],
-                cfg.cap,
-                &mut rng,
-                &mut ctl.stopper(),
-            );
-            (ctl.progress)(1);
+                sigma: cfg.sigmas[*j],
+                cap: cfg.cap,
+            };
+            let mut rngs: Vec<ChaCha8Rng> = block.clone().map(|i| rollout_rng(cfg.seed, *j, i)).collect();
+            let r = rollouts_of(s, start, &spec, &mut rngs, &mut ctl.stopper());
+            (ctl.progress)(block.len() as u64);
             r
         })
         .collect();

@@ -910,6 +910,7 @@ impl WalkOutcome for KneedOutcome {
 }
 
 impl<C: KneedController> Sim for KneedHybrid<C> {
+    type Batch = crate::walker::OneByOne<Self>;
     type Model = KneedModel;
     fn advance(&mut self) -> KneedAdvance {
         KneedHybrid::advance(self)

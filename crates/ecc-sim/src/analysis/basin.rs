@@ -215,6 +215,7 @@ impl<M: StepMap> MapSource<M> for Cells<'_, M> {
 /// Cells per block of [`cells`] (a thread's share at a time, walked on the batch's lanes).
 const BLOCK: usize = 64;
 
+/// Checks the settings; returns the third coordinate's index and value.
 fn check(cycle: &[SectionPoint], cfg: &BasinConfig) -> Result<(usize, f64), AnalysisError> {
     let [a, b] = cfg.axes;
     if a > 2 || b > 2 || a == b {

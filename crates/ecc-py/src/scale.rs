@@ -1,5 +1,6 @@
 //! The analyses at scale of `ecc_sim::analysis` — `cycle`, `bifurcation`, `locate_doublings`,
-//! `basin`, `mfpt`, `mfpt_estimate`, `design_map` — for either walker, on every core.
+//! `basin`, `mfpt`, `markov_mfpt`, `mfpt_estimate`, `design_map` — for either walker, on every
+//! core.
 //!
 //! Each returns a dict of numpy arrays (a table: `pandas.DataFrame` takes its columns), with
 //! the GIL released while rayon runs the work on `threads` threads (default: one per core). The
@@ -18,6 +19,7 @@ use crate::errors::{Error, Result};
 use ecc_sim::analysis::basin::{self, BasinConfig, Fate};
 use ecc_sim::analysis::bifurcation::{self, BifurcationConfig, Row, RowStatus, WalkerFamily, WalkerMap};
 use ecc_sim::analysis::design::{self, DesignConfig, MfptAt};
+use ecc_sim::analysis::markov::{self, MarkovConfig};
 use ecc_sim::analysis::period::Regime;
 use ecc_sim::analysis::terrain::{self, Ground, Rollout, TerrainConfig};
 use ecc_sim::analysis::{stats, AnalysisError, Control, Study};
@@ -254,6 +256,15 @@ fn given_cycle(given: Option<ArrayIn<'_>>) -> Result<Option<Vec<SectionPoint>>> 
 }
 
 /// The cycle's points: `given`, or found from the scenario's initial state.
+/// A `start=` argument: a (3,) section point.
+fn start_arg(a: &ArrayIn<'_>) -> Result<SectionPoint> {
+    let v = f64s("start", a)?;
+    if v.len() != 3 {
+        return Err(Error::Value("`start` must be a (3,) section point".into()));
+    }
+    Ok(SectionPoint::new(v[0], v[1], v[2]))
+}
+
 fn cycle_points(s: &AnyStudy, given: Option<Vec<SectionPoint>>, ctl: &Control) -> Result<Vec<SectionPoint>> {
     match given {
         Some(p) => Ok(p),
@@ -703,16 +714,7 @@ pub fn py_mfpt<'py>(
         level,
     };
     let range = range_arg("rollouts_range", rollouts_range, cfg.rollouts as usize)?;
-    let start_pt = match start {
-        Some(a) => {
-            let v = f64s("start", &a)?;
-            if v.len() != 3 {
-                return Err(Error::Value("`start` must be a (3,) section point".into()));
-            }
-            Some(SectionPoint::new(v[0], v[1], v[2]))
-        }
-        None => None,
-    };
+    let start_pt = start.map(|a| start_arg(&a)).transpose()?;
     let r32 = range.start as u32..range.end as u32;
     let (res, err) = parallel(py, threads, |ctl| -> Result<Vec<Vec<Option<Rollout>>>> {
         let x = match start_pt {
@@ -771,6 +773,80 @@ pub fn py_mfpt<'py>(
     )?;
     d.set_item("rollouts_range", (range.start, range.end))?;
     d.set_item("complete", all.iter().flatten().all(Option::is_some))?;
+    table_or_raise(py, d, err)
+}
+
+/// The mean first-passage time on rough slopes (each step on a slope `phi0 + sigma z`) from the
+/// discretised step-to-step Markov chain, to set beside `mfpt`'s Monte Carlo: the chain's
+/// state is the post-impact section point and the slope it was struck on, its mesh a grid of
+/// `nodes` along the principal axes of a `pilot`-step walk (seeded by `seed`), each node's
+/// transitions exact in the slope, landings spread over the mesh by cubic weights.
+/// `start`: the (3,) section point the estimate starts from, default the cycle's first point.
+///
+/// Returns a dict: `sigma`, `lambda2` (the largest eigenvalue of the chain without its fall
+/// state: the per-step probability of not falling, metastably), `mfpt` (`1 / (1 - lambda2)`),
+/// `mfpt_start` (the expected steps tried from `start`, the falling one included: what `mfpt`
+/// estimates), `outside` and `outside_max` (the probability per step of landing outside the
+/// mesh's box in the quasi-stationary walk, and its largest over the nodes), `states`,
+/// `transitions`, `steps` (steps walked), `pilot_steps` and `pilot_falls` (the pilot walks in
+/// rounds of `pilot` steps until it has fallen 50 times, at most 200 000 steps: fewer falls
+/// say the mesh may not reach the states the walk falls from), `iterations`, `complete`. `mfpt` and `mfpt_start`
+/// are NaN when `lambda2 >= 1`: a fall rate below the mesh's resolution.
+#[pyfunction(name = "markov_mfpt")]
+#[pyo3(signature = (scenario, sigma, /, *, nodes = (IntArg::of(20), IntArg::of(16), IntArg::of(10), IntArg::of(4)), pilot = IntArg::of(4000), seed = IntArg::of(0), start = None, threads = None))]
+#[pyo3(
+    text_signature = "(scenario, sigma, /, *, nodes=(20, 16, 10, 4), pilot=4000, seed=0, start=None, threads=None)"
+)]
+#[allow(clippy::too_many_arguments)]
+pub fn py_markov_mfpt<'py>(
+    py: Python<'py>,
+    scenario: &Bound<'py, PyAny>,
+    sigma: f64,
+    nodes: (IntArg, IntArg, IntArg, IntArg),
+    pilot: IntArg,
+    seed: IntArg,
+    start: Option<ArrayIn<'py>>,
+    threads: Option<IntArg>,
+) -> Result<Bound<'py, PyDict>> {
+    let s = study_arg(scenario, "markov_mfpt")?;
+    let n = |v: &IntArg| v.to::<usize>("nodes");
+    let cfg = MarkovConfig {
+        sigma,
+        nodes: [n(&nodes.0)?, n(&nodes.1)?, n(&nodes.2)?, n(&nodes.3)?],
+        pilot: pilot.to_u32("pilot")?,
+        seed: seed.to::<u64>("seed")?,
+        ..MarkovConfig::default()
+    };
+    cfg.validate().map_err(analysis_err)?;
+    let start_pt = start.map(|a| start_arg(&a)).transpose()?;
+    let (res, err) = parallel(py, threads, |ctl| -> Result<markov::MarkovMfpt> {
+        let x = match start_pt {
+            Some(p) => p,
+            None => cycle_points(&s, None, ctl)?[0],
+        };
+        on_study!(&s, |sc| {
+            let st = sc.model().state_from_section(&x);
+            markov::markov_mfpt(sc, &st, &cfg, ctl).map_err(analysis_err)
+        })
+    })?;
+    let m = match res {
+        Ok(m) => m,
+        Err(e) => return Err(err.map_or(e, Error::Py)),
+    };
+    let d = PyDict::new(py);
+    d.set_item("sigma", sigma)?;
+    d.set_item("lambda2", m.lambda2)?;
+    d.set_item("mfpt", m.mfpt)?;
+    d.set_item("mfpt_start", m.mfpt_start)?;
+    d.set_item("outside", m.outside)?;
+    d.set_item("outside_max", m.outside_max)?;
+    d.set_item("states", m.states)?;
+    d.set_item("transitions", m.transitions)?;
+    d.set_item("steps", m.steps)?;
+    d.set_item("pilot_steps", m.pilot_steps)?;
+    d.set_item("pilot_falls", m.pilot_falls)?;
+    d.set_item("iterations", m.iterations)?;
+    d.set_item("complete", m.complete)?;
     table_or_raise(py, d, err)
 }
 

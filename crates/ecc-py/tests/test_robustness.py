@@ -46,6 +46,7 @@ CHILD = textwrap.dedent(
         "basin": lambda: ecc.basin(g, *grid),
         "bifurcation": lambda: ecc.bifurcation(g, "phi", np.linspace(0.04, 0.09, 4000)),
         "mfpt": lambda: ecc.mfpt(g, [0.0, 0.001], rollouts=100000, cap=10000),
+        "markov_mfpt": lambda: ecc.markov_mfpt(g, 0.004, nodes=(36, 24, 14, 4)),
         "design_map": lambda: ecc.design_map("fig7", "lambda", np.linspace(0.2, 0.5, 100), "mu", np.linspace(5, 15, 100)),
         "simulate": lambda: ecc.simulate("fig7", duration=1e5, record_every=0),
         "simulate_recorded": lambda: ecc.simulate("fig7", duration=2e4),
@@ -69,7 +70,7 @@ CHILD = textwrap.dedent(
 )
 
 
-SCALE = ["basin", "bifurcation", "mfpt", "design_map"]
+SCALE = ["basin", "bifurcation", "mfpt", "markov_mfpt", "design_map"]
 
 
 @pytest.mark.parametrize("call", ["simulate", "simulate_recorded", "fixed_point", "sweep", "simulate_to_file", *SCALE])

@@ -81,6 +81,35 @@ def test_mfpt_is_unbounded_without_roughness_and_parts_match() -> None:
     assert not np.array_equal(other_seed["rollout_steps"], t["rollout_steps"][1:])
 
 
+def test_markov_chain_estimate_matches_the_cli_on_any_number_of_threads(ecc_sim_bin: Path, tmp_path: Path) -> None:
+    # A small mesh: the numbers of a coarse chain, compared exactly with the CLI's (the agreement
+    # with Monte Carlo on a finer mesh is a Rust test).
+    nodes = (8, 6, 4, 2)
+    m = ecc.markov_mfpt(GOSWAMI, 0.006, nodes=nodes, pilot=800, seed=2, threads=2)
+    assert m["complete"] and m["states"] == 8 * 6 * 4 * 2 and m["transitions"] > m["states"]
+    assert 0.5 < m["lambda2"] < 1.0 and m["mfpt"] == pytest.approx(1.0 / (1.0 - m["lambda2"]), rel=1e-12)
+    assert m["mfpt_start"] >= 1.0 and 0.0 <= m["outside_max"] and m["steps"] > m["pilot_steps"] >= 800
+    assert ecc.markov_mfpt(GOSWAMI, 0.006, nodes=nodes, pilot=800, seed=2, threads=1) == m
+    assert ecc.markov_mfpt(GOSWAMI, 0.006, nodes=nodes, pilot=800, seed=3)["lambda2"] != m["lambda2"]
+    subprocess.run(
+        [str(ecc_sim_bin), "mfpt", GOSWAMI, "--sigma", "0:0.006", "--sigmas", "2", "--rollouts", "8",
+         "--cap", "50", "--seed", "2", "--markov", "--markov-nodes", "8,6,4,2", "--no-png", "--csv", "m.csv"],
+        cwd=tmp_path, capture_output=True, text=True, check=True,
+    )
+    # The CLI's pilot has 4000 steps: the same chain with pilot=4000.
+    full = ecc.markov_mfpt(GOSWAMI, 0.006, nodes=nodes, seed=2)
+    with open(tmp_path / "m.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert rows[0]["markov_mfpt"] == "NaN" and rows[0]["markov_states"] == "0", "no chain at sigma 0"
+    assert float(rows[1]["markov_mfpt"]) == full["mfpt_start"]
+    assert float(rows[1]["markov_lambda2"]) == full["lambda2"] and int(rows[1]["markov_states"]) == full["states"]
+    assert int(rows[1]["markov_pilot_falls"]) == full["pilot_falls"] >= 50, "the pilot walks until 50 falls"
+    with pytest.raises(ValueError, match="sigma"):
+        ecc.markov_mfpt(GOSWAMI, 0.0)
+    with pytest.raises(ValueError, match="nodes"):
+        ecc.markov_mfpt(GOSWAMI, 0.006, nodes=(1, 6, 4, 2))
+
+
 def test_mfpt_on_step_heights_matches_the_cli(ecc_sim_bin: Path, tmp_path: Path) -> None:
     # Footholds sigma z metres below the one before: none falls on flat ground, and a spread of
     # 3 mm (a 1 m leg) brings the passive walker down within tens of steps.

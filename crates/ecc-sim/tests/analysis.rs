@@ -274,6 +274,61 @@ fn the_markov_chain_is_built_from_the_walk_and_is_the_same_on_any_number_of_thre
 }
 
 #[test]
+fn the_markov_chain_and_monte_carlo_agree_on_the_mfpt_on_rough_slopes() {
+    use ecc_sim::analysis::markov::{markov_mfpt, MarkovConfig};
+    // The passive compass gait at sigma = 0.004 rad falls after some 70 steps: not in its first
+    // steps from the cycle but after the slopes have walked its state to the fall edge, which is
+    // what the chain must get right.
+    let s = goswami();
+    let (_, cycle) = cycle_of(&s);
+    let start = s.model.state_from_section(&cycle.points[0]);
+    let sigma = 0.004;
+    let mc = on(2)
+        .install(|| {
+            terrain::mfpt(
+                &s,
+                &start,
+                &TerrainConfig {
+                    ground: Ground::Slope,
+                    sigmas: vec![sigma],
+                    rollouts: 1000,
+                    cap: 2000,
+                    seed: 5,
+                    level: 0.95,
+                },
+                &Control::none(),
+            )
+        })
+        .unwrap();
+    let row = &mc.rows[0];
+    assert_eq!(row.falls, 1000, "every rollout falls within the cap: {row:?}");
+    // A mesh a little coarser than the default (6144 nodes), to keep the test short.
+    let cfg = MarkovConfig {
+        sigma,
+        nodes: [16, 12, 8, 4],
+        ..MarkovConfig::default()
+    };
+    let chain = on(2)
+        .install(|| markov_mfpt(&s, &start, &cfg, &Control::none()))
+        .unwrap();
+    assert!(chain.complete && chain.outside < 1e-3, "{chain:?}");
+    assert!(
+        row.mfpt.lo <= chain.mfpt_start && chain.mfpt_start <= row.mfpt.hi,
+        "chain {} (lambda2 {}) outside Monte Carlo's {} [{}, {}]",
+        chain.mfpt_start,
+        chain.lambda2,
+        row.mfpt.mean,
+        row.mfpt.lo,
+        row.mfpt.hi
+    );
+    // From the cycle the first steps seldom fall: more steps than the metastable 1 / (1 - lambda2).
+    assert!(
+        chain.mfpt < chain.mfpt_start && chain.mfpt > 0.8 * chain.mfpt_start,
+        "{chain:?}"
+    );
+}
+
+#[test]
 fn a_step_down_or_up_strikes_the_foothold_below_or_above_and_conserves_energy_on_the_way() {
     use ecc_sim::hybrid::Advance;
     use ecc_sim::walker::{WalkEvent, Walker};

@@ -293,6 +293,18 @@ fn bad_input_is_one_error_line_and_nothing_written() {
         (vec!["basin", g.as_str(), "--x-range", "0.1"], "--x-range"),
         (vec!["mfpt", g.as_str(), "--sigma", "-1:0.1"], "--sigma"),
         (
+            vec!["mfpt", g.as_str(), "--ground", "height", "--markov"],
+            "--ground slope",
+        ),
+        (
+            vec!["mfpt", g.as_str(), "--markov", "--markov-nodes", "8,6,4"],
+            "--markov-nodes",
+        ),
+        (
+            vec!["mfpt", g.as_str(), "--markov", "--markov-nodes", "8,6,4,65"],
+            "2 to 64 mesh nodes",
+        ),
+        (
             vec!["design-map", "fig7", "--x", "lambda", "--y", "mu=1:2"],
             "--x",
         ),

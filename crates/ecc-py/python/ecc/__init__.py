@@ -8,7 +8,8 @@ analysis (``fixed_point``, ``jacobian``, ``sweep``) and MCAP logs (``write_mcap`
 ``read_mcap``); and the kneed biped of §6 (``KneedModel``: M, C, g, energies, the knee strike
 of Eqs. 41–43 and the heel strike; ``KneedEcc``, Eq. 40; ``simulate("fig12")`` and
 ``fixed_point("fig12")``, whose states have three angles); the analyses at scale of either
-walker on every core (``bifurcation``, ``basin``, ``mfpt``, ``design_map``, ``cycle``; ``ecc.dask``
+walker on every core (``bifurcation``, ``basin``, ``mfpt`` and its Markov chain ``markov_mfpt``,
+``design_map``, ``cycle``; ``ecc.dask``
 runs them on a Dask cluster). Everything is computed by the Rust
 crates ecc-core and ecc-sim; this package only converts arguments (numpy in, numpy out). Long
 computations release the GIL.
@@ -77,6 +78,7 @@ from ecc._ecc import (
     fixed_point,
     jacobian,
     locate_doublings,
+    markov_mfpt,
     mfpt,
     mfpt_estimate,
     read_mcap,
@@ -148,6 +150,7 @@ __all__ = [
     "fixed_point",
     "jacobian",
     "locate_doublings",
+    "markov_mfpt",
     "mfpt",
     "mfpt_estimate",
     "read_mcap",

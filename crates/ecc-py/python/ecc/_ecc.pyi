@@ -27,6 +27,7 @@ __all__ = [
     "cycle",
     "design_map",
     "locate_doublings",
+    "markov_mfpt",
     "mfpt",
     "mfpt_estimate",
     "CompassModel",
@@ -1292,6 +1293,21 @@ class _MfptTable(TypedDict):
     rollouts_range: tuple[int, int]
     complete: bool
 
+class _MarkovMfpt(TypedDict):
+    sigma: float
+    lambda2: float
+    mfpt: float
+    mfpt_start: float
+    outside: float
+    outside_max: float
+    states: int
+    transitions: int
+    steps: int
+    pilot_steps: int
+    pilot_falls: int
+    iterations: int
+    complete: bool
+
 class _DesignTable(TypedDict):
     x: _F
     y: _F
@@ -1365,6 +1381,17 @@ def mfpt(
     threads: Optional[int] = None,
 ) -> _MfptTable: ...
 def mfpt_estimate(falls: int, steps: int, /, level: float = 0.95) -> tuple[float, float, float]: ...
+def markov_mfpt(
+    scenario: _AnyScenario,
+    sigma: float,
+    /,
+    *,
+    nodes: tuple[int, int, int, int] = (20, 16, 10, 4),
+    pilot: int = 4000,
+    seed: int = 0,
+    start: Optional[ArrayLike] = None,
+    threads: Optional[int] = None,
+) -> _MarkovMfpt: ...
 def design_map(
     scenario: _AnyScenario,
     x_param: str,

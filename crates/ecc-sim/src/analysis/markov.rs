@@ -11,11 +11,11 @@
 //! cycle, restarted there after each fall) gives a cloud of chain points. The mesh is a regular
 //! grid in the cloud's principal axes (coordinates scaled by their spread first), its box the
 //! `quantile .. 1 - quantile` range of the cloud along each axis widened by `margin` of its width
-//! on each side. The cloud is thin in some directions (the walk forgets its past at the rate of
-//! the cycle's multipliers), so a few nodes across those suffice, and nodes are not wasted on
-//! corners of an axis-aligned box that the walk never visits (and from which it falls: the
-//! first version of this chain, on an axis-aligned box, put probability there by interpolation
-//! and under-estimated the MFPT tenfold).
+//! on each side, so that nodes are not wasted on corners of an axis-aligned box that the walk
+//! never visits. The cloud is nearly flat along its fourth axis (its spread there is a twentieth
+//! of the others' on the passive compass gait), but that axis must still be meshed: the chain
+//! on the three widest axes alone (nodes on the cloud's mean plane) gives an MFPT 8 % short of
+//! Monte Carlo's at every mesh size.
 //!
 //! **The transitions, exact in the slope.** Whether a step falls is a sharp function of its
 //! slope: quadrature of the slope (Gauss–Hermite nodes, say) would place the fall threshold
@@ -23,10 +23,21 @@
 //! node the next slope `phi_0 + sigma z` is scanned over `|z| <= z_max`, every change between
 //! falling and not falling is located by bisection on `z` (to `z_tol`), the fall set's probability
 //! is integrated exactly (up to the quadrature of the normal density), and the surviving
-//! intervals are integrated by Gauss–Legendre (`per_unit` points per unit of `z`); each landing
-//! point is spread over the 16 mesh nodes around it by its multilinear weights (a landing
-//! outside the box is clamped onto it; that mass is reported). The tails `|z| > z_max`
-//! (probability `2 Phi(-z_max)`, 2e-9 at 6) are left out: the slope is a normal truncated there.
+//! intervals are integrated by Gauss–Legendre (`per_unit` points per unit of `z`). The tails
+//! `|z| > z_max` (probability `2 Phi(-z_max)`, 2e-9 at 6) are left out: the slope is a normal
+//! truncated there.
+//!
+//! **The landings, spread without diffusion.** Each landing point is spread over the mesh by
+//! tensor-product cubic Lagrange weights (4 nodes per axis, 256 in all; linear along an axis
+//! of fewer than 4 nodes; a landing outside the box is clamped onto it and that mass is
+//! reported). Cubic weights keep a landing's mean and its second moments, so the chain's walk
+//! spreads as the real one does. Multilinear weights (16 nodes, all weights positive) keep only
+//! the mean and add up to a quarter of a mesh width squared of variance per axis and step: the
+//! chain's quasi-stationary cloud came out two to three times the pilot's variance, reached the
+//! fall edge far too often, and the MFPT came out three to six times too short, converging
+//! only at first order in the mesh width. The price of the negative weights: `Q` is not
+//! nonnegative, so on meshes too coarse for a fall rate `lambda_2` can come out at or above 1
+//! (reported as NaN, not as a walker that never falls).
 //!
 //! **The estimates.** `Q`, the chain without its absorbing fall state, is substochastic. Its
 //! largest eigenvalue `lambda_2` (the whole chain's second, after the fall state's 1) is the
@@ -56,10 +67,16 @@ pub struct MarkovConfig {
     /// Slope standard deviation, rad (> 0).
     pub sigma: f64,
     /// Mesh nodes along the principal axes of the pilot cloud, widest first (2 to 64 each, at
-    /// most 100 000 in all).
+    /// most 50 000 in all; cubic weights along an axis of 4 or more, linear along the others).
     pub nodes: [usize; 4],
-    /// Steps of the pilot walk that places the mesh (at least 100).
+    /// Steps of the pilot walk that places the mesh, in rounds of this many (at least 100)...
     pub pilot: u32,
+    /// ... until it has fallen this many times, so that the mesh's box (the pilot cloud's
+    /// range) reaches the states the walk falls from: a landing beyond the box is clamped onto
+    /// it, where it need not fall ...
+    pub pilot_falls: u32,
+    /// ... or has walked this many steps (at least `pilot`).
+    pub pilot_max: u32,
     /// Seed of the pilot's slopes.
     pub seed: u64,
     /// The box spans this quantile of the pilot cloud to `1 - quantile` along each axis
@@ -78,20 +95,23 @@ pub struct MarkovConfig {
 }
 
 impl Default for MarkovConfig {
-    /// The mesh and quadrature settings of the agreement test with Monte Carlo; `sigma` must be
-    /// set.
+    /// The settings measured against Monte Carlo on the passive compass gait (within a few per
+    /// cent at sigma = 0.004 to 0.008 rad, docs/analysis.md; some 20 s on two cores per sigma);
+    /// `sigma` must be set.
     fn default() -> Self {
         Self {
             sigma: 0.0,
-            nodes: [10, 6, 3, 3],
+            nodes: [20, 16, 10, 4],
             pilot: 4000,
+            pilot_falls: 50,
+            pilot_max: 200_000,
             seed: 0,
             quantile: 0.0,
             margin: 0.1,
             z_max: 6.0,
-            scan: 25,
-            z_tol: 1e-4,
-            per_unit: 3,
+            scan: 13,
+            z_tol: 1e-3,
+            per_unit: 2,
         }
     }
 }
@@ -101,10 +121,12 @@ impl Default for MarkovConfig {
 pub struct MarkovMfpt {
     /// The largest eigenvalue of `Q`: the per-step probability of not falling, metastably.
     pub lambda2: f64,
-    /// `1 / (1 - lambda2)`, steps (`inf` when `lambda2 = 1`).
+    /// `1 / (1 - lambda2)`, steps; NaN when `lambda2 >= 1`: a fall rate below the mesh's
+    /// resolution (the interpolation's error on `lambda2`, a few 1e-4 on the default mesh),
+    /// for Monte Carlo to measure.
     pub mfpt: f64,
     /// The expected number of steps tried before a fall (the falling step included) from the
-    /// gait's cycle: what the Monte Carlo of [`super::terrain`] estimates.
+    /// gait's cycle: what the Monte Carlo of [`super::terrain`] estimates (NaN as `mfpt`).
     pub mfpt_start: f64,
     /// The largest probability, over the nodes, of landing outside the mesh box (clamped onto
     /// it).
@@ -118,6 +140,12 @@ pub struct MarkovMfpt {
     pub transitions: usize,
     /// Steps walked to build the chain (pilot included).
     pub steps: u64,
+    /// Steps of the pilot walk.
+    pub pilot_steps: u64,
+    /// Its falls: fewer than [`MarkovConfig::pilot_falls`] when it reached `pilot_max` first,
+    /// and then the mesh may not reach the states the walk falls from (the estimate is then
+    /// likely too long).
+    pub pilot_falls: u32,
     /// Power iterations used for `lambda2`.
     pub iterations: u32,
     /// Whether every transition was computed (false after a stop; the estimates are then NaN).
@@ -156,6 +184,17 @@ pub fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
     )
 }
 
+impl MarkovConfig {
+    /// Checks every setting but `sigma` (which [`markov_mfpt`] checks), so that a caller can
+    /// refuse bad settings before any walking.
+    ///
+    /// # Errors
+    /// [`AnalysisError::Invalid`] naming the setting.
+    pub fn validate(&self) -> Result<(), AnalysisError> {
+        check_mesh(self)
+    }
+}
+
 fn check(cfg: &MarkovConfig) -> Result<(), AnalysisError> {
     if !(cfg.sigma.is_finite() && cfg.sigma > 0.0) {
         return Err(invalid(
@@ -163,14 +202,22 @@ fn check(cfg: &MarkovConfig) -> Result<(), AnalysisError> {
             "a finite number > 0 (on smooth ground nothing falls: the MFPT is infinite)",
         ));
     }
-    if cfg.nodes.iter().any(|n| !(2..=64).contains(n)) || cfg.nodes.iter().product::<usize>() > 100_000 {
+    check_mesh(cfg)
+}
+
+fn check_mesh(cfg: &MarkovConfig) -> Result<(), AnalysisError> {
+    // Some 500 transitions per node (8 kB): 50 000 nodes hold about 0.4 GB.
+    if cfg.nodes.iter().any(|n| !(2..=64).contains(n)) || cfg.nodes.iter().product::<usize>() > 50_000 {
         return Err(invalid(
             "nodes",
-            "2 to 64 mesh nodes per axis, at most 100 000 in all",
+            "2 to 64 mesh nodes per axis, at most 50 000 in all",
         ));
     }
     if cfg.pilot < 100 {
         return Err(invalid("pilot", "at least 100 steps"));
+    }
+    if cfg.pilot_max < cfg.pilot {
+        return Err(invalid("pilot_max", "at least `pilot` steps"));
     }
     if !(0.0..=0.25).contains(&cfg.quantile) {
         return Err(invalid("quantile", "from 0 to 0.25"));
@@ -280,39 +327,66 @@ impl Mesh {
         }
         self.frame.chain_point(&u)
     }
-    /// The 16 corners around `y` (clamped into the box) with their multilinear weights, and
-    /// whether `y` lay outside the box.
-    fn corners(&self, y: &ChainPoint) -> ([(usize, f64); 16], bool) {
+    /// The mesh nodes around `y` (clamped into the box) with their interpolation weights, into
+    /// `out`; whether `y` lay outside the box.
+    ///
+    /// Tensor-product Lagrange weights: along an axis of 4 nodes or more the 4 nodes around `y`
+    /// (cubic, the stencil shifted inward at the box's faces), along an axis of 2 or 3 the 2
+    /// around it (linear). The weights sum to 1 and reproduce every polynomial of degree 3 along
+    /// each cubic axis, so a landing's mass keeps its mean *and its spread* on the mesh; some
+    /// weights are negative. Multilinear weights keep only the mean: they widen every landing
+    /// by up to a quarter of a mesh width squared per axis, a diffusion the walk does not have,
+    /// which carries it to the fall edge too often (the first version of this chain, on them,
+    /// under-estimated the MFPT three- to sixfold).
+    fn stencil(&self, y: &ChainPoint, out: &mut Vec<(usize, f64)>) -> bool {
         let u = self.frame.principal(y);
         let mut base = [0usize; 4];
-        let mut frac = [0.0; 4];
+        let mut w = [[0.0; 4]; 4];
+        let mut k = [0usize; 4];
         let mut outside = false;
         for d in 0..4 {
             let s = (u[d] - self.lo[d]) / self.step[d];
             let top = (self.n[d] - 1) as f64;
-            // NaN counts as outside and lands on the lower corner.
+            // NaN counts as outside and lands on the lower face.
             if !(0.0..=top).contains(&s) {
                 outside = true;
             }
             let s = if s.is_nan() { 0.0 } else { s.clamp(0.0, top) };
-            let b = (s.floor() as usize).min(self.n[d] - 2);
-            base[d] = b;
-            frac[d] = s - b as f64;
-        }
-        let mut out = [(0usize, 0.0); 16];
-        for (c, o) in out.iter_mut().enumerate() {
-            let mut idx = 0;
-            let mut stride = 1;
-            let mut w = 1.0;
-            for d in 0..4 {
-                let up = (c >> d) & 1 == 1;
-                idx += (base[d] + usize::from(up)) * stride;
-                stride *= self.n[d];
-                w *= if up { frac[d] } else { 1.0 - frac[d] };
+            if self.n[d] >= 4 {
+                // Nodes b - 1 .. b + 2 around s = b + t (t in [-1, 2] at the faces).
+                let b = (s.floor() as usize).clamp(1, self.n[d] - 3);
+                let t = s - b as f64;
+                base[d] = b - 1;
+                k[d] = 4;
+                w[d] = [
+                    -t * (t - 1.0) * (t - 2.0) / 6.0,
+                    (t + 1.0) * (t - 1.0) * (t - 2.0) / 2.0,
+                    -(t + 1.0) * t * (t - 2.0) / 2.0,
+                    (t + 1.0) * t * (t - 1.0) / 6.0,
+                ];
+            } else {
+                let b = (s.floor() as usize).min(self.n[d] - 2);
+                let t = s - b as f64;
+                base[d] = b;
+                k[d] = 2;
+                w[d] = [1.0 - t, t, 0.0, 0.0];
             }
-            *o = (idx, w);
         }
-        (out, outside)
+        out.clear();
+        for i3 in 0..k[3] {
+            for i2 in 0..k[2] {
+                for i1 in 0..k[1] {
+                    for i0 in 0..k[0] {
+                        let idx = base[0]
+                            + i0
+                            + self.n[0]
+                                * (base[1] + i1 + self.n[1] * (base[2] + i2 + self.n[2] * (base[3] + i3)));
+                        out.push((idx, w[0][i0] * w[1][i1] * w[2][i2] * w[3][i3]));
+                    }
+                }
+            }
+        }
+        outside
     }
 }
 
@@ -415,16 +489,16 @@ fn transitions<S: Study>(
             }
         }
     }
-    let mut entries: Vec<(u32, f64)> = Vec::with_capacity(16 * landings.len());
+    let mut entries: Vec<(u32, f64)> = Vec::new();
+    let mut stencil = Vec::with_capacity(256);
     let mut outside = 0.0;
     for (y, p) in landings {
         let p = p / total;
-        let (cs, out) = mesh.corners(&y);
-        if out {
+        if mesh.stencil(&y, &mut stencil) {
             outside += p;
         }
-        for (c, w) in cs {
-            if w > 0.0 {
+        for &(c, w) in &stencil {
+            if w != 0.0 {
                 entries.push((c as u32, p * w));
             }
         }
@@ -438,6 +512,8 @@ fn transitions<S: Study>(
             false
         }
     });
+    // Up to 256 entries per landing before the merge, a few hundred after: keep the row only.
+    entries.shrink_to_fit();
     Some(Row {
         entries,
         outside,
@@ -445,46 +521,61 @@ fn transitions<S: Study>(
     })
 }
 
-/// The pilot walk: `cfg.pilot` steps on rough ground from `start`, restarted there after each
-/// fall, as 8 independent walks (ChaCha8 streams `u64::MAX - c`) run in parallel. `None` when
-/// stopped.
+/// The pilot walk: rounds of `cfg.pilot` steps on rough ground from `start`, restarted there
+/// after each fall, each round as 8 independent walks (ChaCha8 streams `u64::MAX - 8 r - c`)
+/// run in parallel, until the walk has fallen `cfg.pilot_falls` times or walked
+/// `cfg.pilot_max` steps: the cloud and its falls. `None` when stopped.
 fn pilot<S: Study>(
     s: &S,
     start: &<S::Model as WalkerModel>::State,
     phi0: f64,
     cfg: &MarkovConfig,
     ctl: &Control,
-) -> Option<Vec<ChainPoint>> {
+) -> Option<(Vec<ChainPoint>, u32)> {
     const WALKS: u32 = 8;
     let sim = step_config(s.sim());
-    let parts: Vec<Option<Vec<ChainPoint>>> = (0..WALKS)
-        .into_par_iter()
-        .map(|c| {
-            let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-            rng.set_stream(u64::MAX - u64::from(c));
-            let n = cfg.pilot / WALKS + u32::from(c < cfg.pilot % WALKS);
-            let mut stop = ctl.stopper();
-            let mut x = *start;
-            let mut out = Vec::with_capacity(n as usize);
-            for _ in 0..n {
-                let z: f64 = StandardNormal.sample(&mut rng);
-                match terrain::step_on(s, Ground::Slope, phi0, cfg.sigma, z, &sim, &x, &mut stop) {
-                    Ok(post) => {
-                        x = post;
-                        out.push(landing::<S>(&x, phi0 + cfg.sigma * z));
-                    }
-                    Err(StepOutcome::Stopped) => return None,
-                    Err(StepOutcome::Fell) => x = *start,
-                }
-            }
-            Some(out)
-        })
-        .collect();
     let mut cloud: Vec<ChainPoint> = Vec::with_capacity(cfg.pilot as usize + 1);
-    for p in parts {
-        cloud.extend(p?);
+    let mut falls = 0u32;
+    let mut walked = 0u32;
+    let mut round = 0u64;
+    while walked < cfg.pilot_max && (round == 0 || falls < cfg.pilot_falls) {
+        let steps = cfg.pilot.min(cfg.pilot_max - walked);
+        let parts: Vec<Option<(Vec<ChainPoint>, u32)>> = (0..WALKS)
+            .into_par_iter()
+            .map(|c| {
+                let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+                rng.set_stream(u64::MAX - (round * u64::from(WALKS) + u64::from(c)));
+                let n = steps / WALKS + u32::from(c < steps % WALKS);
+                let mut stop = ctl.stopper();
+                let mut x = *start;
+                let mut out = Vec::with_capacity(n as usize);
+                let mut fell = 0;
+                for _ in 0..n {
+                    let z: f64 = StandardNormal.sample(&mut rng);
+                    match terrain::step_on(s, Ground::Slope, phi0, cfg.sigma, z, &sim, &x, &mut stop) {
+                        Ok(post) => {
+                            x = post;
+                            out.push(landing::<S>(&x, phi0 + cfg.sigma * z));
+                        }
+                        Err(StepOutcome::Stopped) => return None,
+                        Err(StepOutcome::Fell) => {
+                            x = *start;
+                            fell += 1;
+                        }
+                    }
+                }
+                Some((out, fell))
+            })
+            .collect();
+        for p in parts {
+            let (out, fell) = p?;
+            cloud.extend(out);
+            falls += fell;
+        }
+        walked += steps;
+        round += 1;
     }
-    Some(cloud)
+    Some((cloud, falls))
 }
 
 /// The chain's estimates of the MFPT of scenario `s` (slope `phi_0` its own) at `cfg.sigma`,
@@ -504,7 +595,7 @@ pub fn markov_mfpt<S: Study>(
         .param("phi")
         .ok_or_else(|| invalid("scenario", "the walker has no slope `phi`"))?;
     step_config(s.sim()).validate()?;
-    let incomplete = |steps: u64| MarkovMfpt {
+    let incomplete = |steps: u64, pilot_steps: u64, pilot_falls: u32| MarkovMfpt {
         lambda2: f64::NAN,
         mfpt: f64::NAN,
         mfpt_start: f64::NAN,
@@ -513,19 +604,22 @@ pub fn markov_mfpt<S: Study>(
         states: 0,
         transitions: 0,
         steps,
+        pilot_steps,
+        pilot_falls,
         iterations: 0,
         complete: false,
     };
-    let Some(mut cloud) = pilot(s, start, phi0, cfg, ctl) else {
-        return Ok(incomplete(u64::from(cfg.pilot)));
+    let Some((mut cloud, pilot_falls)) = pilot(s, start, phi0, cfg, ctl) else {
+        return Ok(incomplete(0, 0, 0));
     };
+    let pilot_steps = cloud.len() as u64 + u64::from(pilot_falls);
     if cloud.len() < 16 {
         return Err(invalid(
             "pilot",
             format!(
                 "only {} of {} pilot steps did not fall: the walk does not hold at this sigma",
                 cloud.len(),
-                cfg.pilot
+                pilot_steps
             ),
         ));
     }
@@ -561,9 +655,9 @@ pub fn markov_mfpt<S: Study>(
             r
         })
         .collect();
-    let steps = u64::from(cfg.pilot) + rows.iter().flatten().map(|r| r.steps).sum::<u64>();
+    let steps = pilot_steps + rows.iter().flatten().map(|r| r.steps).sum::<u64>();
     if rows.iter().any(Option::is_none) {
-        return Ok(incomplete(steps));
+        return Ok(incomplete(steps, pilot_steps, pilot_falls));
     }
     let mut rows: Vec<Row> = rows.into_iter().flatten().collect();
     let start_row = rows.pop().expect("the start's row");
@@ -602,8 +696,13 @@ pub fn markov_mfpt<S: Study>(
             core::mem::swap(&mut pi, &mut next);
             let done = (mass - lambda).abs() <= 1e-14 * mass && it > 10;
             lambda = mass;
-            if done || (it % 64 == 0 && (ctl.stop)()) {
+            if done {
                 break;
+            }
+            // One iteration over the rows takes milliseconds on a large mesh: ask every time,
+            // and an iteration stopped short is no estimate.
+            if (ctl.stop)() {
+                return Ok(incomplete(steps, pilot_steps, pilot_falls));
             }
         }
     }
@@ -618,8 +717,10 @@ pub fn markov_mfpt<S: Study>(
             .map(|&(c, p)| p * m[c as usize])
             .sum::<f64>()
     };
+    // lambda2 >= 1 says the fall rate is below what the mesh resolves (the interpolation's
+    // negative weights let the chain err on either side of 1), not that the walk never falls.
     let mfpt_start = if lambda >= 1.0 {
-        f64::INFINITY
+        f64::NAN
     } else {
         let mut m = vec![1.0; n];
         let mut prev_est = f64::NAN;
@@ -637,8 +738,8 @@ pub fn markov_mfpt<S: Study>(
             if it > 10 && (est - prev_est).abs() <= 1e-11 * est.abs() {
                 break;
             }
-            if it % 64 == 0 && (ctl.stop)() {
-                break;
+            if (ctl.stop)() {
+                return Ok(incomplete(steps, pilot_steps, pilot_falls));
             }
             prev_est = est;
         }
@@ -649,7 +750,7 @@ pub fn markov_mfpt<S: Study>(
         mfpt: if lambda < 1.0 {
             1.0 / (1.0 - lambda)
         } else {
-            f64::INFINITY
+            f64::NAN
         },
         mfpt_start,
         outside_max,
@@ -657,6 +758,8 @@ pub fn markov_mfpt<S: Study>(
         states: n,
         transitions,
         steps,
+        pilot_steps,
+        pilot_falls,
         iterations,
         complete: true,
     })
@@ -696,9 +799,8 @@ mod tests {
     }
 
     #[test]
-    fn interpolation_in_the_principal_frame_reproduces_linear_functions() {
-        // A tilted, thin cloud: the frame follows it, the weights sum to one and reproduce
-        // any linear function of the chain point inside the box.
+    fn interpolation_in_the_principal_frame_keeps_a_landings_mean_and_spread() {
+        // A tilted, thin cloud: the frame follows it, and the weights sum to one.
         let cloud: Vec<ChainPoint> = (0..200)
             .map(|i| {
                 let t = f64::from(i) / 199.0 - 0.5;
@@ -711,24 +813,52 @@ mod tests {
                 )
             })
             .collect();
-        let cfg = MarkovConfig {
-            nodes: [5, 4, 3, 3],
-            margin: 0.2,
-            ..MarkovConfig::default()
+        let mesh_of = |nodes| {
+            let cfg = MarkovConfig {
+                nodes,
+                margin: 0.2,
+                ..MarkovConfig::default()
+            };
+            Mesh::around(&cloud, &cfg).unwrap()
         };
-        let mesh = Mesh::around(&cloud, &cfg).unwrap();
-        // Along the cloud's length first.
-        let long = mesh.frame.axes.column(0).map(f64::abs);
-        assert!(long[0] > 0.3 && long[1] > 0.3, "{long}");
-        let f = |y: &ChainPoint| 2.0 * y[0] - y[1] + 3.0 * y[2] + 100.0 * y[3];
+        let interp = |mesh: &Mesh, y: &ChainPoint, f: &dyn Fn(&Vector4<f64>) -> f64| {
+            let mut st = Vec::new();
+            assert!(!mesh.stencil(y, &mut st), "{y} outside");
+            assert!((st.iter().map(|c| c.1).sum::<f64>() - 1.0).abs() < 1e-13);
+            let at = |i: usize| f(&mesh.frame.principal(&mesh.point(i)));
+            (st.iter().map(|&(i, w)| w * at(i)).sum::<f64>(), st.len())
+        };
+        // Cubic along every axis: every polynomial of degree 3 per axis (so the second moments
+        // about any point: no spread added) is reproduced.
+        let cubic = mesh_of([5, 4, 4, 4]);
+        let long = cubic.frame.axes.column(0).map(f64::abs);
+        assert!(
+            long[0] > 0.3 && long[1] > 0.3,
+            "along the cloud's length first: {long}"
+        );
+        let f = |u: &Vector4<f64>| {
+            u[0].powi(3) - 2.0 * u[1] * u[1] * u[2] + u[0] * u[1] * u[2] * u[3] + 0.5 * u[3].powi(3) - u[2]
+        };
         for y in &cloud[10..190] {
-            let (cs, out) = mesh.corners(y);
-            assert!(!out);
-            assert!((cs.iter().map(|c| c.1).sum::<f64>() - 1.0).abs() < 1e-14);
-            let interp: f64 = cs.iter().map(|&(i, w)| w * f(&mesh.point(i))).sum();
-            assert!((interp - f(y)).abs() < 1e-10, "{interp} vs {}", f(y));
+            let (got, len) = interp(&cubic, y, &f);
+            let want = f(&cubic.frame.principal(y));
+            assert!(
+                len == 256 && (got - want).abs() < 1e-9 * (1.0 + want.abs()),
+                "{got} vs {want}"
+            );
+        }
+        // Linear along the axes of 2 or 3 nodes: exact for functions linear along them.
+        let mixed = mesh_of([5, 4, 3, 2]);
+        let g = |u: &Vector4<f64>| u[0].powi(3) + u[1] * u[1] * u[2] - 4.0 * u[3] + u[2] * u[3];
+        for y in &cloud[10..190] {
+            let (got, len) = interp(&mixed, y, &g);
+            let want = g(&mixed.frame.principal(y));
+            assert!(
+                len == 64 && (got - want).abs() < 1e-9 * (1.0 + want.abs()),
+                "{got} vs {want}"
+            );
         }
         let far = ChainPoint::new(5.0, 0.0, 0.0, 0.05);
-        assert!(mesh.corners(&far).1);
+        assert!(cubic.stencil(&far, &mut Vec::new()));
     }
 }

@@ -15,6 +15,7 @@ use ecc_sim::analysis::bifurcation::{
     self, BifurcationConfig, CycleError, RowStatus, WalkerFamily, WalkerMap,
 };
 use ecc_sim::analysis::design::{self, CellStatus, DesignConfig, MfptAt};
+use ecc_sim::analysis::markov::{self, MarkovConfig, MarkovMfpt};
 use ecc_sim::analysis::period::Regime;
 use ecc_sim::analysis::terrain::{self, Ground, TerrainConfig};
 use ecc_sim::analysis::{linspace, AnalysisError, Control};
@@ -146,8 +147,36 @@ pub struct MfptArgs {
     /// Seed of the random ground.
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub seed: u64,
+    /// Also the estimate of the discretised step-to-step Markov chain at every sigma > 0
+    /// (`--ground slope` only), beside Monte Carlo: its MFPT from the cycle and its second
+    /// eigenvalue (docs/analysis.md).
+    #[arg(long)]
+    pub markov: bool,
+    /// The chain's mesh: nodes along the pilot cloud's four principal axes, widest first.
+    #[arg(
+        long,
+        value_name = "A,B,C,D",
+        default_value = "20,16,10,4",
+        requires = "markov"
+    )]
+    pub markov_nodes: String,
     #[command(flatten)]
     pub common: CommonArgs,
+}
+
+/// `--markov-nodes A,B,C,D`.
+fn parse_nodes(v: &str) -> Result<[usize; 4], CliError> {
+    let bad = || {
+        option(
+            "--markov-nodes",
+            format!("`{v}` is not four comma-separated node counts (e.g. 20,16,10,4)"),
+        )
+    };
+    let parts: Vec<usize> = v
+        .split(',')
+        .map(|p| p.trim().parse::<usize>().map_err(|_| bad()))
+        .collect::<Result<_, _>>()?;
+    <[usize; 4]>::try_from(parts).map_err(|_| bad())
 }
 
 /// `ecc-sim design-map`.
@@ -735,6 +764,25 @@ pub(super) fn mfpt(a: &MfptArgs, w: &mut impl Write) -> Result<(), CliError> {
     } else {
         "compare".to_string()
     };
+    let markov = if a.markov {
+        if a.ground != Ground::Slope {
+            return Err(option(
+                "--markov",
+                "the chain is built for rough slopes (--ground slope): with step heights the \
+                 post-impact state is not the section point and its slope",
+            ));
+        }
+        let m = MarkovConfig {
+            nodes: parse_nodes(&a.markov_nodes)?,
+            seed: a.seed,
+            ..MarkovConfig::default()
+        };
+        m.validate()
+            .map_err(|e| option("--markov-nodes", e.to_string()))?;
+        Some(m)
+    } else {
+        None
+    };
     let outs = outputs(&a.common, &name, "mfpt")?;
     let cfg = TerrainConfig {
         ground: a.ground,
@@ -744,8 +792,17 @@ pub(super) fn mfpt(a: &MfptArgs, w: &mut impl Write) -> Result<(), CliError> {
         seed: a.seed,
         level: 0.95,
     };
-    let total = (scenarios.len() * cfg.sigmas.len()) as u64 * u64::from(a.rollouts);
-    let pb = bar(progress_enabled(a.common.quiet), total, "rollouts".into());
+    // The chain reports one unit per mesh node (and one for the cycle's own row).
+    let chain_nodes = markov.map_or(0, |m| m.nodes.iter().product::<usize>() as u64 + 1);
+    let chain_sigmas = cfg.sigmas.iter().filter(|s| **s > 0.0).count() as u64;
+    let total = scenarios.len() as u64
+        * (cfg.sigmas.len() as u64 * u64::from(a.rollouts) + chain_sigmas * chain_nodes);
+    let what = if markov.is_some() {
+        "rollouts and chain nodes"
+    } else {
+        "rollouts"
+    };
+    let pb = bar(progress_enabled(a.common.quiet), total, what.into());
     let progress = |k| pb.inc(k);
     let ctl = Control {
         stop: &interrupt::interrupted,
@@ -758,21 +815,25 @@ pub(super) fn mfpt(a: &MfptArgs, w: &mut impl Write) -> Result<(), CliError> {
             break;
         }
         let t = match sc {
-            AnyScenario::Compass(s) => mfpt_of(s, &cfg, a, &ctl, &pb, w)?,
-            AnyScenario::Kneed(s) => mfpt_of(s, &cfg, a, &ctl, &pb, w)?,
+            AnyScenario::Compass(s) => mfpt_of(s, &cfg, markov.as_ref(), a, &ctl, &pb, w)?,
+            AnyScenario::Kneed(s) => mfpt_of(s, &cfg, markov.as_ref(), a, &ctl, &pb, w)?,
         };
-        complete &= t.1.complete;
+        complete &= t.1.complete && t.2.iter().flatten().all(|c| c.complete);
         tables.push(t);
     }
     pb.finish_and_clear();
     let mut n_rows = 0;
     write_output(&outs.csv, |f| {
-        writeln!(
+        write!(
             f,
             "scenario,ground,sigma,rollouts,falls,steps,mfpt,mfpt_lo,mfpt_hi,max_fall_steps,cap,seed"
         )?;
-        for (sc, t) in &tables {
-            for r in &t.rows {
+        if markov.is_some() {
+            f.write_all(b",markov_mfpt,markov_lambda2,markov_states,markov_outside,markov_pilot_falls")?;
+        }
+        writeln!(f)?;
+        for (sc, t, chain) in &tables {
+            for (i, r) in t.rows.iter().enumerate() {
                 csv_text(f, sc)?;
                 write!(f, ",{},", a.ground.name())?;
                 num(f, r.sigma)?;
@@ -782,16 +843,36 @@ pub(super) fn mfpt(a: &MfptArgs, w: &mut impl Write) -> Result<(), CliError> {
                 num(f, r.mfpt.lo)?;
                 f.write_all(b",")?;
                 num(f, r.mfpt.hi)?;
-                writeln!(f, ",{},{},{}", r.max_fall_steps, a.cap, a.seed)?;
+                write!(f, ",{},{},{}", r.max_fall_steps, a.cap, a.seed)?;
+                if markov.is_some() {
+                    // NaN where the chain was not built (sigma 0, a walk that does not hold)
+                    // or was stopped.
+                    let c = chain.get(i).and_then(Option::as_ref).filter(|c| c.complete);
+                    for v in [
+                        c.map_or(f64::NAN, |c| c.mfpt_start),
+                        c.map_or(f64::NAN, |c| c.lambda2),
+                    ] {
+                        f.write_all(b",")?;
+                        num(f, v)?;
+                    }
+                    write!(f, ",{},", c.map_or(0, |c| c.states))?;
+                    num(f, c.map_or(f64::NAN, |c| c.outside))?;
+                    write!(f, ",{}", c.map_or(0, |c| c.pilot_falls))?;
+                }
+                writeln!(f)?;
                 n_rows += 1;
             }
         }
         Ok(())
     })?;
-    let series: Vec<ecc_plot::Series> = tables
+    let mut series: Vec<ecc_plot::Series> = tables
         .iter()
-        .map(|(sc, t)| ecc_plot::Series {
-            name: sc.clone(),
+        .map(|(sc, t, _)| ecc_plot::Series {
+            name: if markov.is_some() {
+                format!("{sc} (Monte Carlo)")
+            } else {
+                sc.clone()
+            },
             points: t
                 .rows
                 .iter()
@@ -799,6 +880,23 @@ pub(super) fn mfpt(a: &MfptArgs, w: &mut impl Write) -> Result<(), CliError> {
                 .collect(),
         })
         .collect();
+    if markov.is_some() {
+        for (sc, t, chain) in &tables {
+            let points = t
+                .rows
+                .iter()
+                .zip(chain)
+                .filter_map(|(r, c)| {
+                    let c = c.as_ref().filter(|c| c.complete && c.mfpt_start.is_finite())?;
+                    Some((r.sigma, c.mfpt_start, f64::NAN, f64::NAN))
+                })
+                .collect();
+            series.push(ecc_plot::Series {
+                name: format!("{sc} (Markov chain)"),
+                points,
+            });
+        }
+    }
     let png = match &outs.png {
         Some(_) => write_png(
             &outs.png,
@@ -822,7 +920,7 @@ pub(super) fn mfpt(a: &MfptArgs, w: &mut impl Write) -> Result<(), CliError> {
     };
     let done: u64 = tables
         .iter()
-        .flat_map(|(_, t)| t.rows.iter())
+        .flat_map(|(_, t, _)| t.rows.iter())
         .map(|r| u64::from(r.rollouts))
         .sum();
     finish(
@@ -836,19 +934,49 @@ pub(super) fn mfpt(a: &MfptArgs, w: &mut impl Write) -> Result<(), CliError> {
     )
 }
 
+/// The chain's estimate at each sigma of a table: `None` where it was not built (sigma 0, or
+/// stopped before it).
+type ChainColumn = Vec<Option<MarkovMfpt>>;
+
 fn mfpt_of<S: CliScenario>(
     s: &S,
     cfg: &TerrainConfig,
+    markov: Option<&MarkovConfig>,
     a: &MfptArgs,
     ctl: &Control,
     pb: &indicatif::ProgressBar,
     w: &mut impl Write,
-) -> Result<(String, terrain::Terrain), CliError> {
+) -> Result<(String, terrain::Terrain, ChainColumn), CliError> {
     let map = WalkerMap::new(s.clone()).map_err(analysis_error)?;
     pb.suspend(|| header(w, s));
     let cycle = cycle_of(s, &map, &mut || (ctl.stop)())?;
     let start = s.model().state_from_section(&cycle.points[0]);
     let t = on_threads(a.common.threads, || terrain::mfpt(s, &start, cfg, ctl))?.map_err(analysis_error)?;
+    // The chain at each sigma > 0, after the Monte Carlo (whose table is kept if stopped here).
+    let mut chain: ChainColumn = Vec::new();
+    let mut chain_notes: Vec<Option<String>> = Vec::new();
+    if let Some(m) = markov.filter(|_| t.complete) {
+        for r in &t.rows {
+            if r.sigma <= 0.0 || (ctl.stop)() {
+                chain.push(None);
+                chain_notes.push(None);
+                continue;
+            }
+            let c = MarkovConfig { sigma: r.sigma, ..*m };
+            match on_threads(a.common.threads, || markov::markov_mfpt(s, &start, &c, ctl))? {
+                Ok(e) => {
+                    chain_notes.push(None);
+                    chain.push(Some(e));
+                }
+                // A walk that does not hold at this sigma has no chain to build: a result, said
+                // on its row, not an error of the command.
+                Err(e) => {
+                    chain_notes.push(Some(e.to_string()));
+                    chain.push(None);
+                }
+            }
+        }
+    }
     pb.suspend(|| {
         out!(
             w,
@@ -858,21 +986,46 @@ fn mfpt_of<S: CliScenario>(
             a.ground.name(),
             a.ground.unit()
         );
-        for r in &t.rows {
+        for (i, r) in t.rows.iter().enumerate() {
             let fmt = |v: f64| if v.is_finite() { format!("{v:.1}") } else { "inf".into() };
+            let chain_says = match (chain.get(i).and_then(Option::as_ref), chain_notes.get(i)) {
+                (Some(c), _) if c.complete && c.mfpt_start.is_nan() => format!(
+                    "   chain: a fall rate below its mesh's resolution (lambda2 {:.5})",
+                    c.lambda2
+                ),
+                (Some(c), _) if c.complete => format!(
+                    "   chain {} (lambda2 {:.5}, {} states){}",
+                    fmt(c.mfpt_start),
+                    c.lambda2,
+                    c.states,
+                    if markov.is_some_and(|m| c.pilot_falls < m.pilot_falls) {
+                        format!(
+                            "; its pilot fell only {} times in {} steps: the mesh may not reach \
+                             the states the walk falls from (likely too long)",
+                            c.pilot_falls, c.pilot_steps
+                        )
+                    } else {
+                        String::new()
+                    }
+                ),
+                (Some(_), _) => "   chain: stopped".into(),
+                (None, Some(Some(why))) => format!("   chain: not built ({why})"),
+                _ => String::new(),
+            };
             out!(
                 w,
-                "  {:>9.5}  {:>5}/{:<5}  {:>10} [{}, {}]",
+                "  {:>9.5}  {:>5}/{:<5}  {:>10} [{}, {}]{}",
                 r.sigma,
                 r.falls,
                 r.rollouts,
                 fmt(r.mfpt.mean),
                 fmt(r.mfpt.lo),
-                fmt(r.mfpt.hi)
+                fmt(r.mfpt.hi),
+                chain_says
             );
         }
     });
-    Ok((s.name().to_string(), t))
+    Ok((s.name().to_string(), t, chain))
 }
 
 // ---------------------------------------------------------------------------------------------

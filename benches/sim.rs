@@ -22,6 +22,36 @@ fn into_lanes<C: Controller>(sims: Vec<Hybrid<C>>) -> HybridLanes<C> {
     lanes
 }
 
+/// The batch path beside the same walkers advanced one by one, as the group `name`: the walkers
+/// `sims` makes (afresh whenever one of them has ended), throughput per walker advance.
+fn four_walkers<C: Controller + Clone>(c: &mut Criterion, name: &str, sims: &dyn Fn() -> Vec<Hybrid<C>>) {
+    let mut g = c.benchmark_group(name);
+    g.throughput(criterion::Throughput::Elements(LANES as u64));
+    g.bench_function("one_by_one", |b| {
+        let mut one = sims();
+        b.iter(|| {
+            for s in &mut one {
+                black_box(s.advance());
+            }
+            if one.iter().any(|s| s.ended().is_some()) {
+                one = sims();
+            }
+        })
+    });
+    g.bench_function("lanes", |b| {
+        let mut lanes = into_lanes(sims());
+        let mut out = [Advance::Grid; LANES];
+        b.iter(|| {
+            lanes.advance_all(&mut out);
+            black_box(&out);
+            if (0..LANES).any(|k| lanes.ended(k).is_some()) {
+                lanes = into_lanes(sims());
+            }
+        })
+    });
+    g.finish();
+}
+
 fn benches(c: &mut Criterion) {
     let s = Scenario::named("fig7").unwrap();
     let (model, ctrl) = (s.model, s.controller);
@@ -79,31 +109,7 @@ fn benches(c: &mut Criterion) {
             })
             .collect()
     };
-    let mut g = c.benchmark_group("hybrid_advance_fig7_4_walkers");
-    g.throughput(criterion::Throughput::Elements(LANES as u64));
-    g.bench_function("one_by_one", |b| {
-        let mut sims = lane_sims();
-        b.iter(|| {
-            for s in &mut sims {
-                black_box(s.advance());
-            }
-            if sims.iter().any(|s| s.ended().is_some()) {
-                sims = lane_sims();
-            }
-        })
-    });
-    g.bench_function("lanes", |b| {
-        let mut lanes = into_lanes(lane_sims());
-        let mut out = [Advance::Grid; LANES];
-        b.iter(|| {
-            lanes.advance_all(&mut out);
-            black_box(&out);
-            if (0..LANES).any(|k| lanes.ended(k).is_some()) {
-                lanes = into_lanes(lane_sims());
-            }
-        })
-    });
-    g.finish();
+    four_walkers(c, "hybrid_advance_fig7_4_walkers", &lane_sims);
     // The same for the passive walker of the analyses (goswami), one slope per walker.
     let gos = Scenario::load(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/goswami.toml")).unwrap();
     let gos_sims = || -> Vec<_> {
@@ -119,31 +125,7 @@ fn benches(c: &mut Criterion) {
             })
             .collect()
     };
-    let mut g = c.benchmark_group("hybrid_advance_goswami_4_walkers");
-    g.throughput(criterion::Throughput::Elements(LANES as u64));
-    g.bench_function("one_by_one", |b| {
-        let mut sims = gos_sims();
-        b.iter(|| {
-            for s in &mut sims {
-                black_box(s.advance());
-            }
-            if sims.iter().any(|s| s.ended().is_some()) {
-                sims = gos_sims();
-            }
-        })
-    });
-    g.bench_function("lanes", |b| {
-        let mut lanes = into_lanes(gos_sims());
-        let mut out = [Advance::Grid; LANES];
-        b.iter(|| {
-            lanes.advance_all(&mut out);
-            black_box(&out);
-            if (0..LANES).any(|k| lanes.ended(k).is_some()) {
-                lanes = into_lanes(gos_sims());
-            }
-        })
-    });
-    g.finish();
+    four_walkers(c, "hybrid_advance_goswami_4_walkers", &gos_sims);
 
     // Start on the limit cycle so every step is a typical one.
     let warm = simulate(

@@ -25,7 +25,9 @@
 //! is integrated exactly (up to the quadrature of the normal density), and the surviving
 //! intervals are integrated by Gauss–Legendre (`per_unit` points per unit of `z`). The tails
 //! `|z| > z_max` (probability `2 Phi(-z_max)`, 2e-9 at 6) are left out: the slope is a normal
-//! truncated there.
+//! truncated there. The nodes go in blocks of 16, and each phase's steps over a block (the
+//! scan, one round of every bisection, the quadrature) are walked side by side on the batch
+//! path ([`poincare::drive_steps`]), twice as fast as one at a time and the same bit for bit.
 //!
 //! **The landings, spread without diffusion.** Each landing point is spread over the mesh by
 //! tensor-product cubic Lagrange weights (4 nodes per axis, 256 in all; linear along an axis
@@ -50,7 +52,7 @@
 
 use super::terrain::{self, Ground, StepOutcome};
 use super::{invalid, step_config, AnalysisError, Control, Study};
-use crate::poincare::SectionPoint;
+use crate::poincare::{self, MapError, SectionPoint};
 use crate::walker::WalkerModel;
 use nalgebra::{DMatrix, Matrix4, Vector4};
 use rand::SeedableRng;
@@ -96,7 +98,7 @@ pub struct MarkovConfig {
 
 impl Default for MarkovConfig {
     /// The settings measured against Monte Carlo on the passive compass gait (within a few per
-    /// cent at sigma = 0.004 to 0.008 rad, docs/analysis.md; some 20 s on two cores per sigma);
+    /// cent at sigma = 0.004 to 0.008 rad, docs/analysis.md; some 10 s on two cores per sigma);
     /// `sigma` must be set.
     fn default() -> Self {
         Self {
@@ -206,7 +208,7 @@ fn check(cfg: &MarkovConfig) -> Result<(), AnalysisError> {
 }
 
 fn check_mesh(cfg: &MarkovConfig) -> Result<(), AnalysisError> {
-    // Some 500 transitions per node (8 kB): 50 000 nodes hold about 0.4 GB.
+    // 500 to 700 transitions per node (8 to 12 kB): 50 000 nodes hold about 0.6 GB.
     if cfg.nodes.iter().any(|n| !(2..=64).contains(n)) || cfg.nodes.iter().product::<usize>() > 50_000 {
         return Err(invalid(
             "nodes",
@@ -408,8 +410,12 @@ fn normal_rule(a: f64, b: f64, gl: &(Vec<f64>, Vec<f64>), out: &mut Vec<(f64, f6
     }
 }
 
+/// Mesh nodes whose transitions are computed together ([`transitions`]): enough steps per phase
+/// to keep the lanes full while the nodes' steps end at different times.
+const BLOCK: usize = 16;
+
 /// One node's row of `Q`: (column, probability), the probability of landing outside the box,
-/// and the steps walked; `None` when stopped.
+/// and the steps walked.
 struct Row {
     entries: Vec<(u32, f64)>,
     outside: f64,
@@ -422,103 +428,229 @@ fn landing<S: Study>(x: &<S::Model as WalkerModel>::State, phi: f64) -> ChainPoi
     ChainPoint::new(p[0], p[1], p[2], phi)
 }
 
-/// The transitions from state `x0`: a scan of `z`, the fall thresholds by bisection, the
-/// surviving slopes by quadrature. `None` when stopped.
+/// Steps to walk from given states on slopes `phi0 + sigma z`, as a source of
+/// [`poincare::drive_steps`]: each request `(z, x)` gets the post-impact state it lands in, or
+/// `None` for a fall (as [`terrain::step_on`] says, bit for bit).
+struct Steps<'a, S: Study> {
+    s: &'a S,
+    phi0: f64,
+    sigma: f64,
+    reqs: &'a [(f64, <S::Model as WalkerModel>::State)],
+    started: usize,
+    out: Vec<Option<Option<<S::Model as WalkerModel>::State>>>,
+    stopped: bool,
+}
+
+impl<S: Study> poincare::StepSource<S::Model, S::Ctrl> for Steps<'_, S> {
+    type Tag = usize;
+    fn next(&mut self) -> Option<(usize, S::Model, S::Ctrl, <S::Model as WalkerModel>::State)> {
+        while self.started < self.reqs.len() {
+            let i = self.started;
+            self.started += 1;
+            let (z, x) = self.reqs[i];
+            match Ground::Slope.model(self.s, self.phi0, self.sigma, z) {
+                Ok(m) => return Some((i, m, self.s.controller().clone(), x)),
+                // A slope the walker cannot stand on: a fall (`step_on`).
+                Err(_) => self.out[i] = Some(None),
+            }
+        }
+        None
+    }
+    fn done(
+        &mut self,
+        i: usize,
+        r: Result<poincare::StateReturn<<S::Model as WalkerModel>::State>, poincare::MapErrorOf<S::Model>>,
+    ) {
+        self.out[i] = match r {
+            Ok(r) => Some(Some(r.post)),
+            Err(MapError::Interrupted) => {
+                self.stopped = true;
+                None
+            }
+            Err(_) => Some(None),
+        };
+    }
+}
+
+/// The requests `reqs` walked side by side: each one's landing (`None`: a fall); `None` when
+/// stopped.
+fn walk<S: Study>(
+    s: &S,
+    phi0: f64,
+    sigma: f64,
+    reqs: &[(f64, <S::Model as WalkerModel>::State)],
+    stop: &mut dyn FnMut() -> bool,
+) -> Option<Vec<Option<<S::Model as WalkerModel>::State>>> {
+    let mut src = Steps {
+        s,
+        phi0,
+        sigma,
+        reqs,
+        started: 0,
+        out: vec![None; reqs.len()],
+        stopped: false,
+    };
+    if !poincare::drive_steps(&mut src, &step_config(s.sim()), stop) || src.stopped {
+        return None;
+    }
+    src.out.into_iter().collect()
+}
+
+/// The transitions from each state of `x0s` (`None`: a node the model refuses, which falls):
+/// a scan of `z`, the fall thresholds by bisection, the surviving slopes by quadrature. The
+/// steps of one phase, over all the states, are walked side by side ([`walk`]); each state's
+/// row is what walking its steps one at a time gives. `None` when stopped.
+#[allow(clippy::too_many_arguments)]
 fn transitions<S: Study>(
     s: &S,
-    x0: &<S::Model as WalkerModel>::State,
+    x0s: &[Option<<S::Model as WalkerModel>::State>],
     phi0: f64,
     cfg: &MarkovConfig,
     mesh: &Mesh,
     gl: &(Vec<f64>, Vec<f64>),
     ctl: &Control,
-) -> Option<Row> {
-    let sim = step_config(s.sim());
+) -> Option<Vec<Row>> {
     let mut stop = ctl.stopper();
-    let mut steps = 0u64;
-    // One step on slope phi0 + sigma z: Ok(Some(landing)), Ok(None) for a fall, Err when
-    // stopped ([`terrain::step_on`], as in the Monte Carlo).
-    let mut step = |z: f64| -> Result<Option<ChainPoint>, ()> {
-        steps += 1;
-        match terrain::step_on(s, Ground::Slope, phi0, cfg.sigma, z, &sim, x0, &mut stop) {
-            Ok(post) => Ok(Some(landing::<S>(&post, phi0 + cfg.sigma * z))),
-            Err(StepOutcome::Stopped) => Err(()),
-            Err(StepOutcome::Fell) => Ok(None),
-        }
-    };
+    let sigma = cfg.sigma;
     let zmax = cfg.z_max;
     let scan: Vec<f64> = (0..cfg.scan)
         .map(|j| -zmax + 2.0 * zmax * j as f64 / (cfg.scan - 1) as f64)
         .collect();
-    let mut alive = Vec::with_capacity(scan.len());
-    for &z in &scan {
-        alive.push(step(z).ok()?.is_some());
+    let live: Vec<(usize, <S::Model as WalkerModel>::State)> = x0s
+        .iter()
+        .enumerate()
+        .filter_map(|(i, x)| x.map(|x| (i, x)))
+        .collect();
+    let mut steps = vec![0u64; x0s.len()];
+    // The scan.
+    let reqs: Vec<_> = live
+        .iter()
+        .flat_map(|&(_, x)| scan.iter().map(move |&z| (z, x)))
+        .collect();
+    let landed = walk(s, phi0, sigma, &reqs, &mut stop)?;
+    let alive: Vec<bool> = landed.iter().map(Option::is_some).collect();
+    // Every change between falling and not falling, bisected (all of them in step).
+    struct Cut {
+        node: usize,
+        a: f64,
+        b: f64,
+        left: bool,
+        right: bool,
     }
-    // The partition of [-z_max, z_max] into surviving and falling intervals.
-    let mut cuts = vec![(-zmax, alive[0])];
-    for j in 0..scan.len() - 1 {
-        if alive[j] != alive[j + 1] {
-            let (mut a, mut b) = (scan[j], scan[j + 1]);
-            while b - a > cfg.z_tol {
-                let m = 0.5 * (a + b);
-                if step(m).ok()?.is_some() == alive[j] {
-                    a = m;
-                } else {
-                    b = m;
-                }
+    let mut cuts_of: Vec<Cut> = Vec::new();
+    for (k, &(i, _)) in live.iter().enumerate() {
+        steps[i] += scan.len() as u64;
+        let al = &alive[k * scan.len()..(k + 1) * scan.len()];
+        for j in 0..scan.len() - 1 {
+            if al[j] != al[j + 1] {
+                cuts_of.push(Cut {
+                    node: k,
+                    a: scan[j],
+                    b: scan[j + 1],
+                    left: al[j],
+                    right: al[j + 1],
+                });
             }
-            cuts.push((0.5 * (a + b), alive[j + 1]));
         }
     }
-    cuts.push((zmax, false));
-    let mut total = 0.0;
-    let mut landings: Vec<(ChainPoint, f64)> = Vec::new();
+    loop {
+        let open: Vec<usize> = (0..cuts_of.len())
+            .filter(|&c| cuts_of[c].b - cuts_of[c].a > cfg.z_tol)
+            .collect();
+        if open.is_empty() {
+            break;
+        }
+        let reqs: Vec<_> = open
+            .iter()
+            .map(|&c| (0.5 * (cuts_of[c].a + cuts_of[c].b), live[cuts_of[c].node].1))
+            .collect();
+        let landed = walk(s, phi0, sigma, &reqs, &mut stop)?;
+        for (&c, l) in open.iter().zip(landed) {
+            let cut = &mut cuts_of[c];
+            steps[live[cut.node].0] += 1;
+            let m = 0.5 * (cut.a + cut.b);
+            if l.is_some() == cut.left {
+                cut.a = m;
+            } else {
+                cut.b = m;
+            }
+        }
+    }
+    // Per state: the partition of [-z_max, z_max] into surviving and falling intervals, and
+    // the quadrature points of the surviving ones.
+    let mut reqs = Vec::new();
+    let mut owner: Vec<(usize, f64)> = Vec::new();
+    let mut totals = vec![0.0; live.len()];
     let mut rule = Vec::new();
-    for w in cuts.windows(2) {
-        let ((a, survives), (b, _)) = (w[0], w[1]);
-        rule.clear();
-        normal_rule(a, b, gl, &mut rule);
-        for &(z, p) in &rule {
-            total += p;
-            if survives {
+    let mut c = 0;
+    for (k, &(_, x)) in live.iter().enumerate() {
+        let mut cuts = vec![(-zmax, alive[k * scan.len()])];
+        while c < cuts_of.len() && cuts_of[c].node == k {
+            cuts.push((0.5 * (cuts_of[c].a + cuts_of[c].b), cuts_of[c].right));
+            c += 1;
+        }
+        cuts.push((zmax, false));
+        for w in cuts.windows(2) {
+            let ((a, survives), (b, _)) = (w[0], w[1]);
+            rule.clear();
+            normal_rule(a, b, gl, &mut rule);
+            for &(z, p) in &rule {
+                totals[k] += p;
                 // Inside a surviving interval a step may still fall (a fall set narrower than
                 // the scan's spacing): then its probability goes to the fall state.
-                if let Some(y) = step(z).ok()? {
-                    landings.push((y, p));
+                if survives {
+                    reqs.push((z, x));
+                    owner.push((k, p));
                 }
             }
         }
     }
-    let mut entries: Vec<(u32, f64)> = Vec::new();
+    let landed = walk(s, phi0, sigma, &reqs, &mut stop)?;
+    let mut rows: Vec<Row> = (0..x0s.len())
+        .map(|i| Row {
+            entries: Vec::new(),
+            outside: 0.0,
+            steps: steps[i],
+        })
+        .collect();
+    // Each state's landings (contiguous in `owner`) go to one scratch row, merged there and
+    // copied out at their size: rows built in place, grown to 256 entries per landing and then
+    // shrunk, left the allocator holes it could not reuse (1.7 GB for 35 M entries).
     let mut stencil = Vec::with_capacity(256);
-    let mut outside = 0.0;
-    for (y, p) in landings {
-        let p = p / total;
-        if mesh.stencil(&y, &mut stencil) {
-            outside += p;
-        }
-        for &(c, w) in &stencil {
-            if w != 0.0 {
-                entries.push((c as u32, p * w));
+    let mut scratch: Vec<(u32, f64)> = Vec::new();
+    let mut j = 0;
+    while j < owner.len() {
+        let k = owner[j].0;
+        let row = &mut rows[live[k].0];
+        scratch.clear();
+        while j < owner.len() && owner[j].0 == k {
+            let ((_, p), (z, _)) = (owner[j], reqs[j]);
+            row.steps += 1;
+            if let Some(post) = &landed[j] {
+                let p = p / totals[k];
+                if mesh.stencil(&landing::<S>(post, phi0 + sigma * z), &mut stencil) {
+                    row.outside += p;
+                }
+                for &(c, w) in &stencil {
+                    if w != 0.0 {
+                        scratch.push((c as u32, p * w));
+                    }
+                }
             }
+            j += 1;
         }
+        scratch.sort_by_key(|e| e.0);
+        scratch.dedup_by(|later, first| {
+            if later.0 == first.0 {
+                first.1 += later.1;
+                true
+            } else {
+                false
+            }
+        });
+        row.entries = scratch.clone();
     }
-    entries.sort_by_key(|e| e.0);
-    entries.dedup_by(|later, first| {
-        if later.0 == first.0 {
-            first.1 += later.1;
-            true
-        } else {
-            false
-        }
-    });
-    // Up to 256 entries per landing before the merge, a few hundred after: keep the row only.
-    entries.shrink_to_fit();
-    Some(Row {
-        entries,
-        outside,
-        steps,
-    })
+    Some(rows)
 }
 
 /// The pilot walk: rounds of `cfg.pilot` steps on rough ground from `start`, restarted there
@@ -627,39 +759,35 @@ pub fn markov_mfpt<S: Study>(
     let mesh = Mesh::around(&cloud, cfg)?;
     let gl = gauss_legendre(cfg.per_unit);
     let n = mesh.len();
-    let rows: Vec<Option<Row>> = (0..=n)
-        .into_par_iter()
+    // The nodes' states (None for a slope the model refuses: nothing to walk from, it falls),
+    // and last the start's own (its exact transitions, not its mesh interpolation).
+    let states: Vec<Option<<S::Model as WalkerModel>::State>> = (0..=n)
         .map(|i| {
+            if i == n {
+                return Some(*start);
+            }
+            let y = mesh.point(i);
+            let model = s.model_on_slope(y[3]).ok()?;
+            Some(model.state_from_section(&SectionPoint::new(y[0], y[1], y[2])))
+        })
+        .collect();
+    let rows: Vec<Option<Vec<Row>>> = states
+        .par_chunks(BLOCK)
+        .map(|block| {
             if (ctl.stop)() {
                 return None;
             }
-            // Row n is the start's own (its exact transitions, not its mesh interpolation).
-            let r = if i == n {
-                transitions(s, start, phi0, cfg, &mesh, &gl, ctl)
-            } else {
-                let y = mesh.point(i);
-                match s.model_on_slope(y[3]) {
-                    Ok(model) => {
-                        let x = model.state_from_section(&SectionPoint::new(y[0], y[1], y[2]));
-                        transitions(s, &x, phi0, cfg, &mesh, &gl, ctl)
-                    }
-                    // A node on a slope the model refuses: nothing to walk from; it falls.
-                    Err(_) => Some(Row {
-                        entries: Vec::new(),
-                        outside: 0.0,
-                        steps: 0,
-                    }),
-                }
-            };
-            (ctl.progress)(1);
+            let r = transitions(s, block, phi0, cfg, &mesh, &gl, ctl);
+            (ctl.progress)(block.len() as u64);
             r
         })
         .collect();
-    let steps = pilot_steps + rows.iter().flatten().map(|r| r.steps).sum::<u64>();
     if rows.iter().any(Option::is_none) {
-        return Ok(incomplete(steps, pilot_steps, pilot_falls));
+        return Ok(incomplete(pilot_steps, pilot_steps, pilot_falls));
     }
-    let mut rows: Vec<Row> = rows.into_iter().flatten().collect();
+    let rows: Vec<Row> = rows.into_iter().flatten().flatten().collect();
+    let steps = pilot_steps + rows.iter().map(|r| r.steps).sum::<u64>();
+    let mut rows = rows;
     let start_row = rows.pop().expect("the start's row");
     let transitions = rows.iter().map(|r| r.entries.len()).sum();
     let outside_max = rows.iter().map(|r| r.outside).fold(0.0, f64::max);

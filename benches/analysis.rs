@@ -1,12 +1,14 @@
 //! Analysis-at-scale benches (`ecc_sim::analysis`) on the passive compass gait of
 //! `scenarios/goswami.toml` at h = 1 ms: a basin block, a block of bifurcation values, rough-ground
-//! rollouts, each on one thread and on every core (the scaling). Numbers go in BENCHMARKS.md.
+//! rollouts, the step-to-step Markov chain on a small mesh, each on one thread and on every core
+//! (the scaling). Numbers go in BENCHMARKS.md.
 //!
 //! `cargo bench --bench analysis -- --warm-up-time 1 --measurement-time 5`
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use ecc_sim::analysis::basin::{self, BasinConfig};
 use ecc_sim::analysis::bifurcation::{self, BifurcationConfig, WalkerFamily, WalkerMap};
+use ecc_sim::analysis::markov::{self, MarkovConfig};
 use ecc_sim::analysis::terrain::{self, Ground, TerrainConfig};
 use ecc_sim::analysis::{linspace, Control};
 use ecc_sim::scenario::Scenario;
@@ -57,6 +59,12 @@ fn benches(c: &mut Criterion) {
         seed: 1,
         level: 0.95,
     };
+    // The chain at sigma = 0.006 rad on 768 states (its pilot, 4000 steps, included): states/s.
+    let mcfg = MarkovConfig {
+        sigma: 0.006,
+        nodes: [8, 6, 4, 4],
+        ..MarkovConfig::default()
+    };
     for (threads, pool) in pools() {
         let mut g = c.benchmark_group(format!("analysis/{threads}_threads"));
         g.sample_size(10);
@@ -77,6 +85,12 @@ fn benches(c: &mut Criterion) {
         g.throughput(Throughput::Elements(u64::from(tcfg.rollouts)));
         g.bench_function("mfpt_goswami_32_rollouts_sigma_0.01_cap_100", |b| {
             b.iter(|| pool.install(|| terrain::mfpt(&s, &start, black_box(&tcfg), &Control::none()).unwrap()))
+        });
+        g.throughput(Throughput::Elements(mcfg.nodes.iter().product::<usize>() as u64));
+        g.bench_function("markov_goswami_768_states_sigma_0.006", |b| {
+            b.iter(|| {
+                pool.install(|| markov::markov_mfpt(&s, &start, black_box(&mcfg), &Control::none()).unwrap())
+            })
         });
         g.finish();
     }

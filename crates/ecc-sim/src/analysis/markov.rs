@@ -7,15 +7,15 @@
 //! (three coordinates, [`crate::poincare`]) *and* that slope: the chain point
 //! `y = (x_0, x_1, x_2, phi)`, which is the whole post-impact state (angles from the vertical).
 //!
-//! **The mesh, where the walk is.** A pilot walk on the same rough ground (from the gait's
-//! cycle, restarted there after each fall) gives a cloud of chain points. The mesh is a regular
-//! grid in the cloud's principal axes (coordinates scaled by their spread first), its box the
-//! `quantile .. 1 - quantile` range of the cloud along each axis widened by `margin` of its width
-//! on each side, so that nodes are not wasted on corners of an axis-aligned box that the walk
-//! never visits. The cloud is nearly flat along its fourth axis (its spread there is a twentieth
-//! of the others' on the passive compass gait), but that axis must still be meshed: the chain
-//! on the three widest axes alone (nodes on the cloud's mean plane) gives an MFPT 8 % short of
-//! Monte Carlo's at every mesh size.
+//! **The mesh, where the walk is.** A pilot walk on the same rough ground (from the gait's cycle,
+//! restarted there after each fall, in rounds until it has fallen `pilot_falls` times) gives a
+//! cloud of chain points. The mesh is a regular grid in the cloud's principal axes (coordinates
+//! scaled by their spread first), its box the `quantile .. 1 - quantile` range of the cloud along
+//! each axis widened by `margin` of its width on each side, so that nodes are not wasted on corners
+//! of an axis-aligned box that the walk never visits. The cloud is nearly flat along its fourth
+//! axis (its spread there is a twentieth of the others' on the passive compass gait), but that axis
+//! must still be meshed: the chain on the three widest axes alone (nodes on the cloud's mean plane)
+//! gives an MFPT 8 % short of Monte Carlo's at every mesh size.
 //!
 //! **The transitions, exact in the slope.** Whether a step falls is a sharp function of its
 //! slope: quadrature of the slope (Gauss–Hermite nodes, say) would place the fall threshold
@@ -41,14 +41,14 @@
 //! nonnegative, so on meshes too coarse for a fall rate `lambda_2` can come out at or above 1
 //! (reported as NaN, not as a walker that never falls).
 //!
-//! **The estimates.** `Q`, the chain without its absorbing fall state, is substochastic. Its
-//! largest eigenvalue `lambda_2` (the whole chain's second, after the fall state's 1) is the
-//! probability of not falling per step once the walk has forgotten its start:
-//! `MFPT = 1 / (1 - lambda_2)` (power iteration on the quasi-stationary distribution). The
-//! expected number of steps tried from the gait's cycle, the quantity Monte Carlo estimates,
-//! solves `m = 1 + Q m` (iterated, its slowest mode `lambda_2^n` extrapolated away); it is
-//! larger than `1 / (1 - lambda_2)` by the transient from the cycle, which matters when the MFPT
-//! is short.
+//! **The estimates.** `Q`, the chain without its absorbing fall state, has rows that sum to each
+//! node's probability of not falling in its next step. Its largest eigenvalue `lambda_2` (the whole
+//! chain's second, after the fall state's 1) is the probability of not falling per step once the
+//! walk has forgotten its start: `MFPT = 1 / (1 - lambda_2)` (power iteration on the
+//! quasi-stationary distribution). The expected number of steps tried from the gait's cycle, the
+//! quantity Monte Carlo estimates, solves `m = 1 + Q m` (iterated, its slowest mode `lambda_2^n`
+//! extrapolated away); it is larger than `1 / (1 - lambda_2)` by the transient from the cycle,
+//! which matters when the MFPT is short.
 
 use super::terrain::{self, Ground, StepOutcome};
 use super::{invalid, step_config, AnalysisError, Control, Study};

@@ -818,7 +818,8 @@ pub(super) fn mfpt(a: &MfptArgs, w: &mut impl Write) -> Result<(), CliError> {
             AnyScenario::Compass(s) => mfpt_of(s, &cfg, markov.as_ref(), a, &ctl, &pb, w)?,
             AnyScenario::Kneed(s) => mfpt_of(s, &cfg, markov.as_ref(), a, &ctl, &pb, w)?,
         };
-        complete &= t.1.complete && t.2.iter().flatten().all(|c| c.complete);
+        // A chain skipped for a stop between two sigmas has no row to say so: the flag does.
+        complete &= t.1.complete && t.2.iter().flatten().all(|c| c.complete) && !(ctl.stop)();
         tables.push(t);
     }
     pb.finish_and_clear();

@@ -255,7 +255,6 @@ fn given_cycle(given: Option<ArrayIn<'_>>) -> Result<Option<Vec<SectionPoint>>> 
     }
 }
 
-/// The cycle's points: `given`, or found from the scenario's initial state.
 /// A `start=` argument: a (3,) section point.
 fn start_arg(a: &ArrayIn<'_>) -> Result<SectionPoint> {
     let v = f64s("start", a)?;
@@ -265,6 +264,7 @@ fn start_arg(a: &ArrayIn<'_>) -> Result<SectionPoint> {
     Ok(SectionPoint::new(v[0], v[1], v[2]))
 }
 
+/// The cycle's points: `given`, or found from the scenario's initial state.
 fn cycle_points(s: &AnyStudy, given: Option<Vec<SectionPoint>>, ctl: &Control) -> Result<Vec<SectionPoint>> {
     match given {
         Some(p) => Ok(p),
@@ -790,8 +790,9 @@ pub fn py_mfpt<'py>(
 /// mesh's box in the quasi-stationary walk, and its largest over the nodes), `states`,
 /// `transitions`, `steps` (steps walked), `pilot_steps` and `pilot_falls` (the pilot walks in
 /// rounds of `pilot` steps until it has fallen 50 times, at most 200 000 steps: fewer falls
-/// say the mesh may not reach the states the walk falls from), `iterations`, `complete`. `mfpt` and `mfpt_start`
-/// are NaN when `lambda2 >= 1`: a fall rate below the mesh's resolution.
+/// say the mesh may not reach the states the walk falls from), `iterations`, `complete`.
+/// `mfpt` and `mfpt_start` are NaN when `lambda2 >= 1`: a fall rate below the mesh's
+/// resolution.
 #[pyfunction(name = "markov_mfpt")]
 #[pyo3(signature = (scenario, sigma, /, *, nodes = (IntArg::of(20), IntArg::of(16), IntArg::of(10), IntArg::of(4)), pilot = IntArg::of(4000), seed = IntArg::of(0), start = None, threads = None))]
 #[pyo3(

@@ -9,9 +9,8 @@ analysis (``fixed_point``, ``jacobian``, ``sweep``) and MCAP logs (``write_mcap`
 of Eqs. 41–43 and the heel strike; ``KneedEcc``, Eq. 40; ``simulate("fig12")`` and
 ``fixed_point("fig12")``, whose states have three angles); the analyses at scale of either
 walker on every core (``bifurcation``, ``basin``, ``mfpt`` and its Markov chain ``markov_mfpt``,
-``design_map``, ``cycle``; ``ecc.dask``
-runs them on a Dask cluster). Everything is computed by the Rust
-crates ecc-core and ecc-sim; this package only converts arguments (numpy in, numpy out). Long
+``design_map``, ``cycle``; ``ecc.dask`` runs them on a Dask cluster). Everything is computed by
+the Rust crates ecc-core and ecc-sim; this package only converts arguments (numpy in, numpy out). Long
 computations release the GIL.
 
 Conventions: ``theta = [theta1 (stance), theta2 (swing)]`` in rad from the true vertical,

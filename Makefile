@@ -45,7 +45,7 @@ test-python:
 	$(RELEASE_BINS)
 	rm -rf $(PYENV)
 	$(PYTHON) -m venv $(PYENV)
-	$(PYENV)/bin/python -m pip install --quiet --disable-pip-version-check ./crates/ecc-py pytest numpy mypy mcap matplotlib "dask[distributed]" pandas websockets
+	$(PYENV)/bin/python -m pip install --quiet --disable-pip-version-check ./crates/ecc-py pytest numpy mypy mcap matplotlib "dask[distributed]" pandas websockets jsonschema types-jsonschema
 	cd $(PYENV) && bin/python -m mypy.stubtest ecc
 	cd crates/ecc-py && $(CURDIR)/$(PYENV)/bin/python -m mypy --cache-dir $(CURDIR)/target/mypy-cache examples bench tests
 	cd crates/ecc-py && ECC_SIM_BIN="$(TARGET_DIR)/release/ecc-sim" ECC_CONTROLLER_BIN="$(TARGET_DIR)/release/ecc-controller" \

@@ -19,10 +19,14 @@
 //! | `/loop` | `period_us`, `compute_us`, `skipped`, `fresh` (bit mask) per tick |
 //! | `/reference` | the VIM's `theta_d`, `dtheta_d`, `u_vim` per tick |
 //! | `/motors` | joint positions `q`, commanded torques `tau`, `stance` leg per tick |
-//! | `/hw_events` | heel strikes detected from the encoders, faults |
+//! | `/hw_events` | heel strikes detected from the encoders, and the stop (why the loop ended) |
 //! | `/faults` | on every tick where something went wrong: `stale` joints and `motor_fault` joints (bit masks), the `bus_error` kind, new `corrupt_frames`, the walker's safety stop; totals by kind in `/loop_report`'s `faults` |
 //! | `/loop_report` | the run's summary (timing percentiles, stop reason), once at the end |
-//! | `/virtual_robot` | the virtual robot only, every 10 ms of plant time ([`VIRTUAL_ROBOT_SCHEMA`]): its ground truth ([`FootSample`]) — `stance` leg, absolute foot angles `psi` (`[A, B]`, and `stance_psi`, `swing_psi`), `stance_flat`, the `zmp` along the stance sole and the rolling `pivot` (`null` when undefined / flat), leg angles `theta`, `hip` and `stance_foot` positions, `steps`, plant time `t_plant`, `mono_ns`, `seq` and the tap's `dropped` count; stamped on the log's time base |
+//! | `/virtual_robot` | the virtual robot only, every 10 ms of plant time ([`VIRTUAL_ROBOT_SCHEMA`], [`virtual_robot_schema`]): its ground truth ([`FootSample`]) — `stance` leg, absolute foot angles `psi` (`[A, B]`, and `stance_psi`, `swing_psi`), `stance_flat`, the `zmp` along the stance sole and the rolling `pivot` (`null` when undefined / flat), leg angles `theta`, `hip` and `stance_foot` positions, `steps`, plant time `t_plant`, `mono_ns`, `seq` and the tap's `dropped` count; stamped on the log's time base |
+//!
+//! Their JSON Schemas ([`hardware_schemas`]) are registered when the log opens, before the first
+//! tick, so that a live view declares every channel before a viewer connects
+//! ([`log_channels`]).
 //!
 //! The metadata record `ecc.params` carries the walker's sole (`sole.heel`, `sole.toe`,
 //! `sole.margin`, m) and torque limits (`torque_max`, `[hip, ankle_a, ankle_b]` in N·m), and on
@@ -43,8 +47,12 @@ use std::thread::JoinHandle;
 
 use ecc_core::contact::contact;
 use ecc_core::model::compass::CompassModel;
+use ecc_sim::log::schema::{
+    array_of, boolean as flag, integer as int, integers as ints, number as num, numbers as nums, object,
+    string as text,
+};
 use ecc_sim::log::{
-    write_log, Feet, FigureStyle, LogError, LogMeta, LogOptions, McapLogger, SampleRecord, Tee,
+    write_log, ChannelSpec, Feet, FigureStyle, LogError, LogMeta, LogOptions, McapLogger, SampleRecord, Tee,
 };
 use ecc_sim::output::OutputPath;
 use serde_json::json;
@@ -94,33 +102,269 @@ pub struct TruthTap {
     pub toe: f64,
 }
 
+// The hardware channels' JSON Schemas follow the simulator's convention (`ecc_sim::log::schema`):
+// every object has `properties`, every array typed `items`, no type unions (Foxglove's reader
+// takes none); a number that may be undefined is written `null` and says so in its description.
+
 /// The JSON Schema of `/virtual_robot`.
 pub fn virtual_robot_schema() -> serde_json::Value {
-    let num = json!({"type": "number"});
-    let opt = json!({"type": ["number", "null"]});
-    let pair = json!({"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2});
-    let int = json!({"type": "integer", "minimum": 0});
-    json!({
-        "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": VIRTUAL_ROBOT_SCHEMA,
-        "description": "The virtual robot's ground truth (its truth tap), every 10 ms of plant time",
-        "type": "object",
-        "properties": {
-            "t": {"type": "number", "description": "log time base: the walker's time, s"},
-            "t_plant": {"type": "number", "description": "plant time since the release, s"},
-            "mono_ns": int, "seq": int,
-            "stance": {"type": "string", "enum": ["A", "B"]},
-            "psi": {"description": "absolute foot angles [A, B], rad (flat: phi)", "type": "array",
-                    "items": {"type": "number"}, "minItems": 2, "maxItems": 2},
-            "stance_psi": num, "swing_psi": num,
-            "stance_flat": {"type": "boolean"},
-            "zmp": opt, "pivot": opt,
-            "theta": pair.clone(), "hip": pair.clone(), "stance_foot": pair,
-            "steps": int, "dropped": int
-        },
-        "required": ["t", "t_plant", "mono_ns", "seq", "stance", "psi", "stance_psi", "swing_psi",
-                     "stance_flat", "zmp", "pivot", "theta", "hip", "stance_foot", "steps", "dropped"]
-    })
+    let leg_pair = |d: &str| nums(2, d);
+    object(
+        VIRTUAL_ROBOT_SCHEMA,
+        "The virtual robot's ground truth (its truth tap), every 10 ms of plant time",
+        vec![
+            ("t", num("log time base: the walker's time, s")),
+            ("t_plant", num("plant time since the release, s")),
+            ("mono_ns", int("CLOCK_MONOTONIC of the sample, ns")),
+            ("seq", int("sample number")),
+            (
+                "stance",
+                json!({"type": "string", "enum": ["A", "B"], "description": "stance leg"}),
+            ),
+            ("psi", nums(2, "absolute foot angles [A, B], rad (flat: phi)")),
+            ("stance_psi", num("the stance foot's absolute angle, rad")),
+            ("swing_psi", num("the swing foot's absolute angle, rad")),
+            ("stance_flat", flag("the stance sole flat on the ground")),
+            (
+                "zmp",
+                num("ZMP along the stance sole from the ankle, m; null when undefined"),
+            ),
+            (
+                "pivot",
+                num("the edge the stance foot rolls about, m from the ankle; null when flat"),
+            ),
+            ("theta", leg_pair("leg angles [theta1, theta2], rad")),
+            ("hip", leg_pair("hip position [x, y], m")),
+            ("stance_foot", leg_pair("stance ankle position [x, y], m")),
+            ("steps", int("heel strikes so far")),
+            ("dropped", int("samples the tap dropped")),
+        ],
+        &[],
+    )
+}
+
+fn latency_schema(d: &str) -> serde_json::Value {
+    object(
+        "",
+        d,
+        vec![
+            ("count", int("samples")),
+            ("min_us", num("smallest, us")),
+            ("mean_us", num("mean, us")),
+            ("p50_us", num("median, us (1 us bins)")),
+            ("p99_us", num("99th percentile, us")),
+            ("p999_us", num("99.9th percentile, us")),
+            ("max_us", num("largest, us")),
+        ],
+        &[],
+    )
+}
+
+/// The schemas of the channels the log thread writes besides the simulator's and
+/// `/virtual_robot`: `(topic, schema name, JSON Schema)`. Declared when the log opens, so that a
+/// live view knows every channel before its first client connects (`ecc_sim::log::live`).
+pub fn hardware_schemas() -> Vec<(&'static str, &'static str, serde_json::Value)> {
+    let bus_kinds = [
+        "timeout",
+        "disconnected",
+        "corrupt",
+        "motor_fault",
+        "invalid_command",
+        "config",
+        "other",
+    ];
+    let bus: Vec<(&str, serde_json::Value)> = bus_kinds
+        .iter()
+        .map(|k| (*k, int("failed reads and writes")))
+        .collect();
+    vec![
+        (
+            "/loop",
+            "ecc.loop",
+            object(
+                "ecc.loop",
+                "The loop's timing per tick",
+                vec![
+                    ("period_us", num("time since the previous tick, us")),
+                    ("compute_us", num("read + update + write, us")),
+                    ("skipped", int("deadlines skipped by an overrun before this tick")),
+                    ("fresh", int("joints with a fresh reading (bit mask: hip, ankle A, ankle B)")),
+                ],
+                &[],
+            ),
+        ),
+        (
+            "/reference",
+            "ecc.reference",
+            object(
+                "ecc.reference",
+                "The VIM's reference and its torque per tick",
+                vec![
+                    ("theta_d", nums(2, "reference leg angles, rad")),
+                    ("dtheta_d", nums(2, "reference leg velocities, rad/s")),
+                    ("u_vim", nums(2, "the VIM's torques [u1, u2], N m")),
+                ],
+                &[],
+            ),
+        ),
+        (
+            "/motors",
+            "ecc.motors",
+            object(
+                "ecc.motors",
+                "What the motors read and were sent per tick",
+                vec![
+                    ("q", nums(3, "joint positions [hip, ankle A, ankle B], rad")),
+                    ("tau", nums(3, "commanded torques [hip, ankle A, ankle B], N m")),
+                    ("swing_foot", num("the swing foot's measured absolute angle, rad")),
+                    ("stance", json!({"type": "string", "enum": ["A", "B"], "description": "stance leg"})),
+                    ("clamped", flag("a torque was clamped by the safety limits")),
+                ],
+                &[],
+            ),
+        ),
+        (
+            "/faults",
+            "ecc.faults",
+            object(
+                "ecc.faults",
+                "What went wrong on a tick (only ticks where something did)",
+                vec![
+                    ("stale", int("joints without a fresh reading (bit mask)")),
+                    ("motor_fault", int("joints reporting a motor fault (bit mask)")),
+                    ("bus_error", text("the failed read's or write's kind; null when none")),
+                    ("corrupt_frames", int("frames the link could not read since the previous tick")),
+                    ("walker", text("the walker's safety stop; null when none")),
+                ],
+                &[],
+            ),
+        ),
+        (
+            "/hw_events",
+            "ecc.hw_events",
+            object(
+                "ecc.hw_events",
+                "Heel strikes detected from the encoders, and the stop",
+                vec![
+                    ("kind", json!({"type": "string", "enum": ["heel_strike", "stop"], "description": "what happened"})),
+                    ("step", int("heel strikes so far")),
+                    ("stance", text("the new stance leg (A or B); empty for the stop")),
+                    ("description", text("in words")),
+                ],
+                &[],
+            ),
+        ),
+        (
+            "/loop_report",
+            "ecc.loop_report",
+            object(
+                "ecc.loop_report",
+                "The run's summary, once at the end (the --json output)",
+                vec![
+                    ("stop", text("why the loop ended")),
+                    ("normal_stop", flag("duration reached or stopped by request")),
+                    ("ticks", int("ticks run")),
+                    ("elapsed", num("wall time from the first tick to the last, s")),
+                    ("steps", int("heel strikes detected")),
+                    ("distance", num("distance walked, m")),
+                    ("speed", num("distance / elapsed, m/s")),
+                    ("period", latency_schema("measured periods")),
+                    ("wake", latency_schema("wake-up latency: actual wake-up - deadline")),
+                    (
+                        "wake_histogram_us",
+                        array_of(ints(2, "[us, ticks]"), "every 1 us bin that has any"),
+                    ),
+                    ("compute", latency_schema("read + update + write per tick")),
+                    ("overruns", int("ticks that woke a whole period or more late")),
+                    ("skipped", int("deadlines skipped by those overruns")),
+                    ("stale_ticks", int("ticks on which some joint had no fresh reading")),
+                    ("bus_errors", int("failed reads or writes")),
+                    ("clamped_ticks", int("ticks with a torque clamped by the safety limits")),
+                    (
+                        "faults",
+                        object(
+                            "",
+                            "faults by kind",
+                            vec![
+                                ("stale", ints(3, "stale ticks per joint")),
+                                ("max_stale_run", ints(3, "longest run of stale ticks per joint")),
+                                ("bus", object("", "failed reads and writes by kind", bus, &[])),
+                                ("corrupt_frames", int("frames the link could not read")),
+                                ("corrupt_frames_after_stop", int("the same, during the safe stop")),
+                                ("motor_faults", ints(3, "readings carrying a motor fault code, per joint")),
+                            ],
+                            &[],
+                        ),
+                    ),
+                    (
+                        "ranges",
+                        object(
+                            "",
+                            "energy, ZMP and torque ranges",
+                            vec![
+                                ("energy", nums(2, "[min, max] total energy E, J")),
+                                ("zmp", nums(2, "[min, max] ZMP from the stance ankle, m")),
+                                ("max_torque", nums(3, "largest |tau| per motor, N m")),
+                                ("zmp_margin", num("smallest ZMP distance from the sole's edges after the first heel strike, m; null before it")),
+                                ("sole_limited", int("ticks whose stance-ankle torque the sole bound clamped")),
+                                ("stance_torque_p99", num("99th percentile of |u1| after the first heel strike, N m; null before it")),
+                            ],
+                            &[],
+                        ),
+                    ),
+                    ("log_dropped", int("ticks the log missed (its channel full)")),
+                    ("sched_fifo", int("SCHED_FIFO priority got; null when none")),
+                    ("mlocked", flag("memory locked")),
+                    ("cpu", int("the CPU the loop was pinned to; null when not pinned")),
+                    ("rt_warnings", array_of(text(""), "what the real-time setup could not get")),
+                    ("disable_error", text("the final disable's error (the motors may still be enabled!); null when none")),
+                ],
+                &[],
+            ),
+        ),
+    ]
+}
+
+/// Registers every channel the log thread writes beyond the simulator's: `/virtual_robot` on
+/// the virtual robot, then [`hardware_schemas`].
+fn register_channels<W: std::io::Write + std::io::Seek>(
+    log: &mut McapLogger<W>,
+    truth: bool,
+) -> Result<(), LogError> {
+    if truth {
+        log.register_json(VIRTUAL_ROBOT_TOPIC, VIRTUAL_ROBOT_SCHEMA, &virtual_robot_schema())?;
+    }
+    for (topic, name, schema) in hardware_schemas() {
+        log.register_json(topic, name, &schema)?;
+    }
+    Ok(())
+}
+
+/// The log's options: the stick figure every 20 ticks, stamped from `start_time_ns`.
+fn log_options(start_time_ns: u64) -> LogOptions {
+    LogOptions {
+        start_time_ns,
+        scene_every: 20,
+        ..Default::default()
+    }
+}
+
+/// The channels of the log a [`LogThread`] of `model` writes (`truth`: with the virtual robot's
+/// truth tap), in its order: what a live view declares before it serves
+/// ([`ecc_sim::log::live::LiveServer::start`]).
+///
+/// # Errors
+/// [`LogError`] if a channel cannot be registered (none can fail today).
+pub fn log_channels(model: &CompassModel, truth: bool) -> Result<Vec<ChannelSpec>, LogError> {
+    let meta = LogMeta::new("", "");
+    let mut log = McapLogger::with_options(
+        std::io::Cursor::new(Vec::new()),
+        &meta,
+        Some(model),
+        log_options(0),
+    )?;
+    register_channels(&mut log, truth)?;
+    Ok(log.channels())
 }
 
 /// The schema name of `/virtual_robot`.
@@ -191,11 +435,7 @@ impl LogThread {
             .duration_since(std::time::UNIX_EPOCH)
             .map(|d| d.as_nanos() as u64)
             .unwrap_or(0);
-        let opts = LogOptions {
-            start_time_ns,
-            scene_every: 20,
-            ..Default::default()
-        };
+        let opts = log_options(start_time_ns);
         let handle = std::thread::Builder::new()
             .name("ecc-log".into())
             // The file is opened here, not before the thread: a FIFO waits for its reader, which
@@ -333,9 +573,7 @@ fn drain<W: std::io::Write + std::io::Seek>(
     let (sp, cp) = (phi.sin(), phi.cos());
     let sole = scene.sole;
     let mut base: Option<TimeBase> = None;
-    if scene.truth.is_some() {
-        log.register_json(VIRTUAL_ROBOT_TOPIC, VIRTUAL_ROBOT_SCHEMA, &virtual_robot_schema())?;
-    }
+    register_channels(log, scene.truth.is_some())?;
     for msg in rx {
         if let (Some(tap), Some(b)) = (&scene.truth, base) {
             drain_truth(log, tap, b)?;

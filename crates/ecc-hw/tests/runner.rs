@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use ecc_core::model::compass::CompassModel;
 use ecc_core::state::CompassState;
-use ecc_hw::hwlog::LogThread;
+use ecc_hw::hwlog::{log_channels, LogThread};
 use ecc_hw::motor::{Actuators, Error, ErrorKind, ErrorType, Fresh, JointReading, Torque};
 use ecc_hw::robot::JOINTS;
 use ecc_hw::runner::{run, LoopOptions, StopReason};
@@ -181,7 +181,10 @@ with open(sys.argv[1], "rb") as f:
         counts[channel.topic] = counts.get(channel.topic, 0) + 1
         if channel.topic == "/loop_report":
             report = json.loads(message.data)
-print(json.dumps({"counts": counts, "report": report}))
+    summary = reader.get_summary()
+    channels = [[c.topic, summary.schemas[c.schema_id].name, summary.schemas[c.schema_id].data.decode()]
+                for _, c in sorted(summary.channels.items())]
+print(json.dumps({"counts": counts, "report": report, "channels": channels}))
 "#;
     let v: serde_json::Value = serde_json::from_slice(&support::python_on_log(script, &path)).unwrap();
     for topic in [
@@ -201,6 +204,13 @@ print(json.dumps({"counts": counts, "report": report}))
         );
     }
     assert_eq!(v["counts"]["/joint_state"].as_u64().unwrap(), stats.samples);
+    // The channels a live view declares before it serves are the log's, in its order.
+    let declared: Vec<serde_json::Value> = log_channels(&model, false)
+        .unwrap()
+        .into_iter()
+        .map(|c| serde_json::json!([c.topic, c.schema_name, c.schema]))
+        .collect();
+    assert_eq!(v["channels"].as_array().unwrap(), &declared);
     assert_eq!(v["counts"]["/hw_events"].as_u64().unwrap(), rep.steps as u64 + 1);
     assert_eq!(v["report"]["steps"].as_u64().unwrap(), rep.steps as u64);
     // The wake-up histogram holds every tick once (rt-check pools it over runs).

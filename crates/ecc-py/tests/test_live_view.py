@@ -3,8 +3,11 @@ project did not write: the `websockets` package, speaking the Foxglove SDK's sub
 (`foxglove.sdk.v1`, the successor of `foxglove.websocket.v1` with the same messages). It
 receives `serverInfo` and the advertised channels, subscribes, and decodes `messageData` frames;
 every message it gets is, byte for byte and at the same log time, a message of the MCAP log of
-the same run (read with the official `mcap` reader), with the log's schemas. A second client
-that subscribes and never reads stalls neither the loop nor the first client."""
+the same run (read with the official `mcap` reader), with the log's schemas, every channel
+advertised once; and what happens seldom (heel strikes, steps, transitions) arrives whole, the
+first of each channel included. Every message of the log is valid against its channel's JSON
+Schema (`jsonschema`, with the logs' convention that `null` stands for an undefined number). A
+second client that subscribes and never reads stalls neither the loop nor the first client."""
 
 from __future__ import annotations
 
@@ -17,6 +20,7 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
+import jsonschema
 import pytest
 from mcap.reader import make_reader
 from websockets.asyncio.client import ClientConnection, connect
@@ -88,6 +92,34 @@ async def stalled(port: int, got: Received) -> None:
         await asyncio.sleep(3600)
 
 
+def nullable(schema: Any) -> Any:
+    """`schema` with `null` allowed wherever a number, an integer or a string is: the logs write
+    an undefined value (a NaN, no ZMP, no fault) as `null` and declare no type unions, which
+    Foxglove's schema reader does not take."""
+    if isinstance(schema, dict):
+        s = {k: nullable(v) for k, v in schema.items()}
+        if s.get("type") in ("number", "integer", "string"):
+            return {"anyOf": [s, {"type": "null"}]}
+        return s
+    if isinstance(schema, list):
+        return [nullable(v) for v in schema]
+    return schema
+
+
+def check_schemas(path: Path) -> None:
+    """Every message of the log at `path` against its channel's JSON Schema."""
+    checkers: dict[str, jsonschema.Draft202012Validator] = {}
+    with open(path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            if channel.topic not in checkers:
+                assert schema is not None and schema.encoding == "jsonschema", channel.topic
+                s = json.loads(schema.data)
+                jsonschema.Draft202012Validator.check_schema(s)
+                checkers[channel.topic] = jsonschema.Draft202012Validator(nullable(s))
+            errors = list(checkers[channel.topic].iter_errors(json.loads(message.data)))
+            assert not errors, (channel.topic, message.log_time, errors[0].message, list(errors[0].path))
+
+
 def log_messages(path: Path) -> tuple[dict[tuple[str, int], list[bytes]], dict[str, tuple[str, str, bytes]]]:
     by_time: dict[tuple[str, int], list[bytes]] = {}
     schemas: dict[str, tuple[str, str, bytes]] = {}
@@ -105,8 +137,11 @@ def log_messages(path: Path) -> tuple[dict[tuple[str, int], list[bytes]], dict[s
 
 def check_against_the_log(got: Received, log: Path) -> dict[str, int]:
     by_time, schemas = log_messages(log)
+    check_schemas(log)
     assert got.server_info is not None and got.server_info["op"] == "serverInfo"
-    # The advertised channels are the log's: topic, JSON encoding, the same JSON Schema.
+    # The advertised channels are the log's, each once: topic, JSON encoding, the same JSON Schema.
+    topics = [c["topic"] for c in got.channels.values()]
+    assert sorted(topics) == sorted(schemas), (topics, list(schemas))
     for c in got.channels.values():
         name, encoding, data = schemas[c["topic"]]
         assert c["encoding"] == "json" and c["schemaName"] == name and c["schemaEncoding"] == encoding == "jsonschema"
@@ -116,6 +151,19 @@ def check_against_the_log(got: Received, log: Path) -> dict[str, int]:
         assert data in by_time.get((topic, log_time), []), (topic, log_time, data[:80])
         counts[topic] = counts.get(topic, 0) + 1
     return counts
+
+
+def check_whole(got: Received, log: Path, topics: tuple[str, ...]) -> None:
+    """Every message of the log on `topics` up to the last message the client got is among the
+    client's: those channels are served whole, their first message too (a channel declared
+    after a client connected lost it, and could refuse the client's subscription)."""
+    by_time, _ = log_messages(log)
+    last_live = max(t for (_, t, _) in got.messages)
+    live = {(topic, t) for (topic, t, _) in got.messages}
+    want = sorted((topic, t) for (topic, t) in by_time if topic in topics and t <= last_live)
+    assert want, (topics, last_live)
+    missing = [m for m in want if m not in live]
+    assert not missing, (missing, want)
 
 
 def test_the_controller_serves_its_log_live_and_a_stalled_client_changes_nothing(
@@ -145,7 +193,8 @@ def test_the_controller_serves_its_log_live_and_a_stalled_client_changes_nothing
     # The reader got the signals at about 100 Hz for the whole walk (decimated from 1 kHz)...
     for topic in ("/joint_state", "/torque", "/energy", "/contact", "/loop", "/motors"):
         assert counts.get(topic, 0) >= 150, counts
-    assert counts.get("/walker", 0) >= 40 and counts.get("/hw_events", 0) >= 2, counts
+    assert counts.get("/walker", 0) >= 40 and counts.get("/hw_events", 0) >= 3, counts
+    check_whole(got, log, ("/hw_events",))
     # ... until its end, beside the client that never read.
     by_time, _ = log_messages(log)
     last_log = max(t for (topic, t) in by_time if topic == "/joint_state")
@@ -162,6 +211,7 @@ def test_a_simulation_plays_live_and_bad_options_are_refused(ecc_sim_bin: Path, 
     assert p.returncode == 0, err
     counts = check_against_the_log(got, log)
     assert counts.get("/joint_state", 0) >= 100 and counts.get("/steps", 0) >= 1, counts
+    check_whole(got, log, ("/events", "/steps"))
     # Decimated by log time: at most one sample per 10 ms of the 2 s (from 1 kHz).
     assert counts["/joint_state"] <= 201, counts
     # The kneed biped's log plays the same way, its signals decimated too.
@@ -172,6 +222,7 @@ def test_a_simulation_plays_live_and_bad_options_are_refused(ecc_sim_bin: Path, 
     assert p.wait(timeout=60) == 0
     counts = check_against_the_log(got, klog)
     assert 20 <= counts.get("/kneed/joint_state", 0) <= 201 and counts.get("/kneed/walker", 0) <= 61, counts
+    check_whole(got, klog, ("/kneed/events", "/kneed/steps"))
     # Refused before anything runs or is written: a speed that is no speed, an address in use.
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))

@@ -8,7 +8,7 @@ use ecc_sim::log::LogMeta;
 
 use crate::driver::dynamixel::DynamixelActuators;
 use crate::driver::mit::MitActuators;
-use crate::hwlog::{LogScene, LogThread, TruthTap};
+use crate::hwlog::{log_channels, LogScene, LogThread, TruthTap};
 use crate::runner::run_with_link;
 use crate::transport::slcan::SlcanBus;
 use crate::virtual_robot::{VirtualRobot, VirtualRobotConfig, TRUTH_EVERY};
@@ -47,7 +47,11 @@ pub(super) fn run(
     // the log is written to /dev/null.
     let mut live = match live {
         Some(addr) => {
-            let server = LiveServer::start(addr, "ecc-controller", LiveRates::default())?;
+            // Every channel of the log declared before a viewer can connect (`live` module
+            // docs); the virtual robot's log adds its ground truth.
+            let truth = matches!(bus, BusPlan::Virtual { .. });
+            let channels = log_channels(&model, truth)?;
+            let server = LiveServer::start(addr, "ecc-controller", LiveRates::default(), &channels)?;
             eprintln!(
                 "ecc-controller: live view on {} (Foxglove: Open connection -> Foxglove WebSocket)",
                 server.url()

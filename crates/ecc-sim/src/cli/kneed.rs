@@ -4,7 +4,7 @@
 //! `fixed-point` and `sweep` are the compass's commands ([`super::limit_cycle`], over
 //! [`super::walker::CliScenario`]).
 
-use std::io::Write;
+use std::io::{Cursor, Write};
 use std::path::PathBuf;
 
 use super::output::{check_distinct_outputs, check_output, progress_enabled, SimProgress};
@@ -12,7 +12,7 @@ use super::run::{interrupted_run, Stopped};
 use super::{interrupt, CliError, RunArgs};
 use ecc_core::model::kneed::KneedModel;
 use ecc_sim::kneed::{self, KneedEvent, KneedLog, KneedSample, KneedScenario, KneedStepSummary};
-use ecc_sim::log::LogOptions;
+use ecc_sim::log::{LogOptions, McapLogger};
 use ecc_sim::output::OutputFile;
 use ecc_sim::run::{Flow, Progress, RunObserver};
 
@@ -105,11 +105,15 @@ pub fn run(a: &RunArgs, w: &mut impl Write, mut sc: KneedScenario) -> Result<(),
         .transpose()?;
     let csv_out = a.csv.as_deref().map(check_output).transpose()?;
     check_distinct_outputs(&[(log_out.as_ref(), "--out"), (csv_out.as_ref(), "--csv")])?;
-    let live = super::run::live_server(a)?;
+    let opts = LogOptions::default();
+    // The channels of the log to come, from the same logger on a buffer.
+    let live = super::run::live_server(a, || {
+        let log = McapLogger::with_options(Cursor::new(Vec::new()), &kneed::log_meta(&sc), None, opts)?;
+        Ok(KneedLog::new(log, &sc, opts)?.channels())
+    })?;
 
     kneed::write_run_header(w, &sc).map_err(stdout_error)?;
     // Open the outputs (a FIFO waits here for its reader; Ctrl-C ends the wait).
-    let opts = LogOptions::default();
     let log = match &log_out {
         Some(o) => {
             let f = o.create_interruptible(&mut interrupt::interrupted)?;

@@ -7,13 +7,13 @@ use super::{interrupt, load_any, out, CliError, RunArgs};
 use ecc_core::control::AnyController;
 use ecc_core::model::compass::CompassModel;
 use ecc_sim::log::live::{LiveRates, LiveServer};
-use ecc_sim::log::{LogMeta, LogOptions, McapLogger, SampleRecord};
+use ecc_sim::log::{ChannelSpec, LogError, LogMeta, LogOptions, McapLogger, SampleRecord};
 use ecc_sim::output::{OutputFile, OutputKind, OutputPath};
 use ecc_sim::record::{CsvRow, StepEvent, StepSummary};
 use ecc_sim::run::{run_observed, Flow, Progress, RunEnd, RunObserver, Sample};
 use ecc_sim::scenario::{AnyScenario, Scenario};
 use ecc_sim::SimConfig;
-use std::io::{self, Write};
+use std::io::{self, Cursor, Write};
 use std::path::PathBuf;
 
 /// The CSV header of the time series.
@@ -143,8 +143,12 @@ impl<W: Write> RunObserver for Streams<'_, W> {
 }
 
 /// `--live`: the server, started before the run, so that an address that cannot be served is an
-/// error naming `--live` before anything is simulated or written.
-pub(super) fn live_server(a: &RunArgs) -> Result<Option<LiveServer>, CliError> {
+/// error naming `--live` before anything is simulated or written; `channels` gives the log's
+/// channels, declared before a viewer can connect (`live` module docs).
+pub(super) fn live_server(
+    a: &RunArgs,
+    channels: impl FnOnce() -> Result<Vec<ChannelSpec>, LogError>,
+) -> Result<Option<LiveServer>, CliError> {
     if !(a.speed.is_finite() && a.speed > 0.0) {
         return Err(option_error(
             "--speed",
@@ -154,7 +158,7 @@ pub(super) fn live_server(a: &RunArgs) -> Result<Option<LiveServer>, CliError> {
     let Some(addr) = &a.live else {
         return Ok(None);
     };
-    let s = LiveServer::start(addr, "ecc-sim", LiveRates::default())
+    let s = LiveServer::start(addr, "ecc-sim", LiveRates::default(), &channels()?)
         .map_err(|e| option_error("--live", e.to_string()))?;
     eprintln!(
         "ecc-sim: live view on {}, {} s simulated per second (Foxglove: Open connection -> Foxglove WebSocket)",
@@ -189,7 +193,16 @@ pub fn run(a: &RunArgs, w: &mut impl Write) -> Result<(), CliError> {
     let log_out = log_path(a, &sc.name).as_deref().map(check_output).transpose()?;
     let csv_out = a.csv.as_deref().map(check_output).transpose()?;
     check_distinct_outputs(&[(log_out.as_ref(), "--out"), (csv_out.as_ref(), "--csv")])?;
-    let live = live_server(a)?;
+    // The channels of the log to come, from the same logger on a buffer.
+    let live = live_server(a, || {
+        let log = McapLogger::with_options(
+            Cursor::new(Vec::new()),
+            &log_meta(&sc),
+            Some(&sc.model),
+            LogOptions::default(),
+        )?;
+        Ok(log.channels())
+    })?;
 
     print_header(w, &sc);
     print_steps_header(w);

@@ -5,10 +5,10 @@ use super::record::{KneedRunEnd, KneedSample, KneedSimResult, KneedStepSummary};
 use super::scenario::KneedScenario;
 use crate::log::order::{Due, TimeOrder};
 use crate::log::schema::{
-    line_type, FgColor, FgEntity, FgLine, FgPose, FgSceneUpdate, FgSphere, FgTime, FgVec3, StateMsg, StepMsg,
-    Topic,
+    boolean, integer, line_type, number, numbers, object, string, FgColor, FgEntity, FgLine, FgPose,
+    FgSceneUpdate, FgSphere, FgTime, FgVec3, StateMsg, StepMsg, Topic,
 };
-use crate::log::{LogError, LogMeta, LogOptions, McapLogger, WORLD_FRAME};
+use crate::log::{ChannelSpec, LogError, LogMeta, LogOptions, McapLogger, WORLD_FRAME};
 use crate::output::{OutputFile, OutputPath};
 use crate::run::{Flow, Progress, RunObserver};
 use ecc_core::model::kneed::{KneedModel, KneedParams, KneedState};
@@ -159,9 +159,199 @@ fn outcome_kind(o: &KneedOutcome) -> &'static str {
     }
 }
 
+fn kneed_state_schema(d: &str) -> Value {
+    object(
+        "",
+        d,
+        vec![
+            ("theta", numbers(3, "[theta1, theta2, theta3], rad")),
+            ("dtheta", numbers(3, "[dtheta1, dtheta2, dtheta3], rad/s")),
+        ],
+        &[],
+    )
+}
+
+/// The JSON Schemas of the kneed channels other than the stick figure: `(topic, schema name,
+/// schema)`, registered when the log opens ([`KneedLog::new`]) so that a live view knows every
+/// channel before its first client connects ([`crate::log::live`]). A number that may be
+/// undefined is written `null` (the convention of [`crate::log::schema`]).
+pub fn kneed_schemas() -> Vec<(&'static str, &'static str, Value)> {
+    vec![
+        (
+            "/kneed/joint_state",
+            "ecc.kneed.JointState",
+            object(
+                "ecc.kneed.JointState",
+                "Joint angles and rates of the kneed biped",
+                vec![
+                    ("t", number("time, s")),
+                    (
+                        "theta",
+                        numbers(3, "[theta1 stance, theta2 thigh, theta3 shank], rad"),
+                    ),
+                    ("dtheta", numbers(3, "rates, rad/s")),
+                    ("knee_angle", number("theta3 - theta2, rad")),
+                    ("phase", integer("phase, by its Fig. 11 number")),
+                    ("step", integer("heel strikes so far")),
+                ],
+                &[],
+            ),
+        ),
+        (
+            "/kneed/torque",
+            "ecc.kneed.Torque",
+            object(
+                "ecc.kneed.Torque",
+                "Control torques",
+                vec![
+                    ("t", number("time, s")),
+                    ("u", numbers(2, "[u1 ankle, u2 hip], N m")),
+                    ("status", integer("the controller's status bits")),
+                ],
+                &[],
+            ),
+        ),
+        (
+            "/kneed/energy",
+            "ecc.kneed.Energy",
+            object(
+                "ecc.kneed.Energy",
+                "Energy, centre of mass and swing clearance",
+                vec![
+                    ("t", number("time, s")),
+                    ("E", number("mechanical energy, J")),
+                    ("X_g", number("centre of mass ahead of the stance foot, m")),
+                    ("clearance", number("swing foot above the ground, m")),
+                ],
+                &[],
+            ),
+        ),
+        (
+            "/kneed/contact",
+            "ecc.kneed.Contact",
+            object(
+                "ecc.kneed.Contact",
+                "Ground reaction at the stance foot",
+                vec![
+                    ("t", number("time, s")),
+                    ("r_n", number("normal ground reaction, N")),
+                    ("r_t", number("tangential ground reaction, N")),
+                    (
+                        "stance_foot",
+                        numbers(2, "world position of the stance foot [x, y], m"),
+                    ),
+                ],
+                &[],
+            ),
+        ),
+        (
+            "/kneed/events",
+            "ecc.kneed.Transition",
+            object(
+                "ecc.kneed.Transition",
+                "A transition of the Fig. 11 sequence, located inside its integration step",
+                vec![
+                    ("t", number("time, s")),
+                    (
+                        "transition",
+                        string("lock on, lock off, knee strike or heel strike"),
+                    ),
+                    ("number", integer("the transition's Fig. 11 number")),
+                    ("step", integer("heel strikes before it")),
+                    ("phase_before", integer("phase before, by its Fig. 11 number")),
+                    ("phase_after", integer("phase after")),
+                    ("pre", kneed_state_schema("state just before")),
+                    ("post", kneed_state_schema("state just after")),
+                    ("energy_change", number("mechanical-energy change, J")),
+                    ("knee_impulse", number("impulse at the knee stop, N m s")),
+                    (
+                        "impulse",
+                        numbers(2, "ground impulse at the new stance foot [x, y], N s"),
+                    ),
+                ],
+                &[],
+            ),
+        ),
+        (
+            "/kneed/steps",
+            "ecc.kneed.StepSummary",
+            object(
+                "ecc.kneed.StepSummary",
+                "Summary of one step and its knee cycle, stamped at its end",
+                vec![
+                    ("t", number("end of the step, s")),
+                    ("index", integer("step number, 0-based")),
+                    ("t_start", number("start time, s")),
+                    ("period", number("duration, s")),
+                    ("length", number("step length along the ground, m")),
+                    ("speed", number("length / period, m/s")),
+                    ("energy_input", number("mechanical work put in, J")),
+                    ("actuator_work", number("positive-and-negative actuator work, J")),
+                    ("cost_of_transport", number("actuator_work / (m_total g length)")),
+                    ("max_abs_u1", number("largest |u1|, N m")),
+                    ("max_abs_u2", number("largest |u2|, N m")),
+                    (
+                        "zmp_range",
+                        numbers(2, "ZMP [min, max], m; null when never defined"),
+                    ),
+                    (
+                        "post_impact",
+                        kneed_state_schema("post-impact state at the step's end"),
+                    ),
+                    (
+                        "t_lock_on",
+                        number("lock-on time, s; null when it did not happen"),
+                    ),
+                    (
+                        "t_lock_off",
+                        number("lock-off time, s; null when it did not happen"),
+                    ),
+                    (
+                        "t_knee_strike",
+                        number("knee-strike time, s; null when it did not happen"),
+                    ),
+                    ("lock_knee_angle", number("knee angle at the lock, rad")),
+                    (
+                        "energy_change",
+                        numbers(
+                            4,
+                            "energy change at lock on, lock off, knee strike, heel strike, J",
+                        ),
+                    ),
+                    ("min_swing_clearance", number("smallest swing-foot clearance, m")),
+                ],
+                &[],
+            ),
+        ),
+        (
+            "/kneed/outcome",
+            "ecc.kneed.Outcome",
+            object(
+                "ecc.kneed.Outcome",
+                "Why the run ended",
+                vec![
+                    ("t", number("final time, s")),
+                    (
+                        "kind",
+                        string("walking, fell, error, out_of_sequence or interrupted"),
+                    ),
+                    ("walking", boolean("still walking at the end")),
+                    ("steps", integer("steps completed")),
+                    ("description", string("the outcome in words")),
+                    ("x_final", kneed_state_schema("final state")),
+                    ("phase_final", integer("final phase, by its Fig. 11 number")),
+                    ("rk4_steps", integer("integration steps taken")),
+                    ("reason", string("why it was interrupted (sigint, ...)")),
+                ],
+                &["reason"],
+            ),
+        ),
+    ]
+}
+
 /// Writes a kneed run as MCAP while it runs, or a finished one ([`write_mcap`] replays it through
-/// here: one writer, the same bytes either way). Topics (JSON, schemas inferred from the first
-/// message except the stick figure):
+/// here: one writer, the same bytes either way). Topics (JSON; the schemas of [`kneed_schemas`]
+/// and the stick figure's, all registered when the log opens):
 ///
 /// | topic | content | when |
 /// |---|---|---|
@@ -212,12 +402,20 @@ impl<W: Write + Seek> KneedLog<W> {
         self.log.set_tee(tee);
     }
 
+    /// The log's channels ([`McapLogger::channels`]): all of them, from the start.
+    pub fn channels(&self) -> Vec<ChannelSpec> {
+        self.log.channels()
+    }
+
     /// Streams a run of `sc` into `log` (made with [`log_meta`], no compass model, the same
     /// `opts`): registers the stick figure's channel.
     ///
     /// # Errors
     /// [`LogError`] when the channel cannot be written.
     pub fn new(mut log: McapLogger<W>, sc: &KneedScenario, opts: LogOptions) -> Result<Self, LogError> {
+        for (topic, name, schema) in kneed_schemas() {
+            log.register_json(topic, name, &schema)?;
+        }
         log.register_json(WALKER_TOPIC, Topic::Walker.schema_name(), &Topic::Walker.schema())?;
         Ok(Self {
             log,

@@ -10,6 +10,19 @@
 //! runs on the logger's thread and never blocks on a client: the SDK queues each client's messages
 //! and drops the oldest when a client falls behind (its `message_backlog_size`).
 //!
+//! Every channel is declared before the server accepts its first client
+//! ([`LiveServer::start`]'s `channels`, from [`McapLogger::channels`](super::McapLogger::channels)
+//! of the run's log): a client then learns them all in the advertisements of its connection,
+//! sent before the server reads anything from it. A channel created while a client is connected
+//! is advertised to it before the server records that it did (foxglove 0.30's
+//! `ConnectedClient::advertise_channels`: the advertisement is queued, then the channel entered
+//! in the client's map), so a client that subscribes at once — as Foxglove does — is refused
+//! with "Unknown channel ID" when the logger's thread is preempted between the two, and never
+//! gets that channel: 3 runs of 64 beside three CPU hogs on two cores lost `/hw_events` so. And
+//! such a channel's first message (a log's first heel strike, its one `/loop_report`) went out
+//! before any client could have subscribed. A topic the log adds that was not declared is still
+//! served, with that risk.
+//!
 //! Why the log's hand-written JSON schemas rather than the SDK's typed ones
 //! (`foxglove::schemas::SceneUpdate`, `FrameTransform`): the typed channels encode protobuf,
 //! while every channel of the file is JSON, so that a user's script reads any of them with one
@@ -24,7 +37,7 @@ use foxglove::{
     ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle,
 };
 
-use super::logger::Tee;
+use super::logger::{ChannelSpec, Tee};
 
 /// Decimation of the live view, in log time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,13 +76,35 @@ pub struct LiveServer {
     host: String,
 }
 
+/// A JSON channel of `topic` on `ctx`; the same channel when one with that topic and schema is
+/// there already (the SDK's rule), so that the log's channels meet the ones declared.
+fn json_channel(
+    ctx: &Arc<Context>,
+    topic: &str,
+    schema_name: &str,
+    schema: &str,
+) -> Result<Arc<RawChannel>, foxglove::FoxgloveError> {
+    ChannelBuilder::new(topic)
+        .context(ctx)
+        .message_encoding("json")
+        .schema(Schema::new(schema_name, "jsonschema", schema.as_bytes().to_vec()))
+        .build_raw()
+}
+
 impl LiveServer {
     /// Serves on `addr` (`host:port`; port 0 picks a free one, [`Self::port`] says which), as
-    /// `name` in the viewer's connection list.
+    /// `name` in the viewer's connection list, the `channels` of the log to come declared
+    /// before the first client can connect (module docs).
     ///
     /// # Errors
-    /// [`LiveError`] for an address that does not parse or cannot be bound.
-    pub fn start(addr: &str, name: &str, rates: LiveRates) -> Result<Self, LiveError> {
+    /// [`LiveError`] for an address that does not parse or cannot be bound, or a channel the
+    /// SDK refuses.
+    pub fn start(
+        addr: &str,
+        name: &str,
+        rates: LiveRates,
+        channels: &[ChannelSpec],
+    ) -> Result<Self, LiveError> {
         let err = |message: String| LiveError {
             addr: addr.to_owned(),
             message,
@@ -81,6 +116,11 @@ impl LiveServer {
             .parse()
             .map_err(|_| err(format!("`{port}` is not a port number")))?;
         let ctx = Context::new();
+        // The context keeps what it is given: the log's own channels meet these.
+        for c in channels {
+            json_channel(&ctx, &c.topic, &c.schema_name, &c.schema)
+                .map_err(|e| err(format!("channel {}: {e}", c.topic)))?;
+        }
         let handle = WebSocketServer::new()
             .name(name)
             .bind(host.trim_start_matches('[').trim_end_matches(']'), port)
@@ -202,13 +242,8 @@ impl LiveTee {
 impl Tee for LiveTee {
     fn channel(&mut self, id: u16, topic: &str, schema_name: &str, schema: &str) {
         let every_ns = u64::try_from(self.every(topic).as_nanos()).unwrap_or(u64::MAX);
-        let built = ChannelBuilder::new(topic)
-            .context(&self.ctx)
-            .message_encoding("json")
-            .schema(Schema::new(schema_name, "jsonschema", schema.as_bytes().to_vec()))
-            .build_raw();
         // A topic the SDK refuses is left out of the live view; the file still has it.
-        if let Ok(chan) = built {
+        if let Ok(chan) = json_channel(&self.ctx, topic, schema_name, schema) {
             self.chans.insert(
                 id,
                 LiveChan {

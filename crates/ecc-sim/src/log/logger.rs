@@ -224,6 +224,19 @@ pub trait Tee: Send {
 #[derive(Debug, Default)]
 struct Registry(Vec<(u16, String, String, String)>);
 
+/// One channel of a log as a viewer sees it: topic, schema name and JSON Schema (the
+/// `jsonschema` text of its schema record); every message JSON
+/// ([`McapLogger::channels`], [`crate::log::live::LiveServer::start`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ChannelSpec {
+    /// The topic, e.g. `/joint_state`.
+    pub topic: String,
+    /// The schema's name, e.g. `ecc.JointState`.
+    pub schema_name: String,
+    /// The JSON Schema, as written in the log.
+    pub schema: String,
+}
+
 /// Writes an ecc log incrementally to any `Write + Seek` (a file, a `Cursor<Vec<u8>>`).
 ///
 /// Channels (see [`Topic`]): `/joint_state`, `/torque`, `/energy`, `/contact` on every
@@ -387,6 +400,19 @@ impl<W: Write + Seek> McapLogger<W> {
             tee.channel(*id, topic, name, schema);
         }
         self.tee = Some(tee);
+    }
+
+    /// The channels added so far, in the order they were added.
+    pub fn channels(&self) -> Vec<ChannelSpec> {
+        self.registry
+            .0
+            .iter()
+            .map(|(_, topic, schema_name, schema)| ChannelSpec {
+                topic: topic.clone(),
+                schema_name: schema_name.clone(),
+                schema: schema.clone(),
+            })
+            .collect()
     }
 
     /// The options in use.

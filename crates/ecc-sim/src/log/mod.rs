@@ -53,6 +53,6 @@ pub mod schema;
 pub use error::LogError;
 pub use figure::{foot_direction, FigureStyle, HIP_FRAME, STANCE_FOOT_FRAME, WORLD_FRAME};
 pub use file::{write_log, write_result, write_result_with};
-pub use logger::{Feet, LogMeta, LogOptions, McapLogger, SampleRecord, Tee};
+pub use logger::{ChannelSpec, Feet, LogMeta, LogOptions, McapLogger, SampleRecord, Tee};
 pub use observer::LogObserver;
 pub use schema::Topic;

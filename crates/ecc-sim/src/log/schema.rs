@@ -565,30 +565,47 @@ fn typed(ty: &str, description: &str) -> Value {
         json!({ "type": ty, "description": description })
     }
 }
-fn number(d: &str) -> Value {
+// Builders of the schemas in this module's convention (module docs), for the channels of other
+// crates too (the hardware log's); `d` is the description, omitted when empty.
+
+/// `{"type": "number"}`.
+pub fn number(d: &str) -> Value {
     typed("number", d)
 }
-fn integer(d: &str) -> Value {
+/// A non-negative integer.
+pub fn integer(d: &str) -> Value {
     json!({ "type": "integer", "minimum": 0, "description": d })
 }
-fn string(d: &str) -> Value {
+/// `{"type": "string"}`.
+pub fn string(d: &str) -> Value {
     typed("string", d)
 }
-fn boolean(d: &str) -> Value {
+/// `{"type": "boolean"}`.
+pub fn boolean(d: &str) -> Value {
     typed("boolean", d)
 }
-fn numbers(n: usize, d: &str) -> Value {
+/// An array of exactly `n` numbers.
+pub fn numbers(n: usize, d: &str) -> Value {
     json!({
         "type": "array", "items": { "type": "number" },
         "minItems": n, "maxItems": n, "description": d,
     })
 }
-fn array_of(items: Value, d: &str) -> Value {
+/// An array of exactly `n` non-negative integers.
+pub fn integers(n: usize, d: &str) -> Value {
+    json!({
+        "type": "array", "items": { "type": "integer", "minimum": 0 },
+        "minItems": n, "maxItems": n, "description": d,
+    })
+}
+/// An array of `items`.
+pub fn array_of(items: Value, d: &str) -> Value {
     json!({ "type": "array", "items": items, "description": d })
 }
 
-/// An object whose properties are all required except `optional`.
-fn object(title: &str, description: &str, props: Vec<(&str, Value)>, optional: &[&str]) -> Value {
+/// An object (titled `title` unless empty) whose properties are all required except
+/// `optional`.
+pub fn object(title: &str, description: &str, props: Vec<(&str, Value)>, optional: &[&str]) -> Value {
     let required: Vec<&str> = props
         .iter()
         .map(|(k, _)| *k)

@@ -44,7 +44,8 @@ fn benches(c: &mut Criterion) {
     };
     let family = WalkerFamily::new(s.clone(), "phi").unwrap();
     // The target's diagram: 400 values of the slope, 200 transient + 64 recorded steps each
-    // (25 chunks: the heads in sequence beside the rest, in parallel), doublings not located.
+    // (35 shrinking chunks: the heads in sequence beside the rest, in parallel), doublings not
+    // located.
     let block = linspace("phi", 0.04, 0.09, 400).unwrap();
     let bcfg = BifurcationConfig {
         locate: false,

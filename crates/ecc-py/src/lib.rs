@@ -17,7 +17,7 @@
 //! | [`mcap_io`] | `write_mcap`, `read_mcap`, `McapLog` |
 //! | [`kneed`] | `KneedParams`, `KneedModel` (M, C, g, energies, kinematics, knee strike, heel strike), `KneeStrike`, `KneedHeelStrike`, `KneedEcc` |
 //! | [`kneed_sim`] | `KneedScenario`, `KneedSimResult`, `KneedEvent`, `KneedStepSummary`, `KneedOutcome`; the kneed branches of `simulate` and `fixed_point` |
-//! | [`scale`] | `cycle`, `bifurcation`, `locate_doublings`, `basin`, `mfpt`, `markov_mfpt`, `mfpt_estimate`, `design_map` (on every core; `ecc.dask` on a cluster) |
+//! | [`scale`] | `cycle`, `bifurcation`, `bifurcation_chunks`, `locate_doublings`, `basin`, `mfpt`, `markov_mfpt`, `mfpt_estimate`, `design_map` (on every core; `ecc.dask` on a cluster) |
 //! | [`errors`] | `ParamError`, `StateError`, `ScenarioError`, `PoincareError`, `LogError` |
 #![warn(missing_docs)]
 #![deny(unsafe_code)]
@@ -56,6 +56,7 @@ fn _ecc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(scale::py_cycle, m)?)?;
     m.add_function(wrap_pyfunction!(scale::py_bifurcation, m)?)?;
     m.add_function(wrap_pyfunction!(scale::py_locate_doublings, m)?)?;
+    m.add_function(wrap_pyfunction!(scale::py_bifurcation_chunks, m)?)?;
     m.add_function(wrap_pyfunction!(scale::py_basin, m)?)?;
     m.add_function(wrap_pyfunction!(scale::py_mfpt, m)?)?;
     m.add_function(wrap_pyfunction!(scale::py_mfpt_estimate, m)?)?;

@@ -276,8 +276,8 @@ fn cycle_points(s: &AnyStudy, given: Option<Vec<SectionPoint>>, ctl: &Control) -
 /// then `window` recorded steps, their period; and every period doubling located by bisection
 /// on the parameter and confirmed by a multiplier of the period-k orbit crossing −1 (unless
 /// `locate` is false). Each value continues from the one before it (the branch is kept); the
-/// values are cut into chunks of 16 whose heads continue one another in sequence and whose
-/// rest runs in parallel (`walk="chunked"`). The parts a cluster cuts this into (`ecc.dask`):
+/// values are cut into chunks (`bifurcation_chunks`) whose heads continue one another in
+/// sequence and whose rest runs in parallel (`walk="chunked"`). The parts a cluster cuts this into (`ecc.dask`):
 /// `walk="heads"` walks every value as a chunk head (in sequence, each from the last head that
 /// walked, retried from the initial state after a fall); `walk="chain"` walks the values as the
 /// rest of one chunk, from `start` (a (3,) section point: the head's last state; default the
@@ -499,6 +499,17 @@ fn bifurcation_table<'py>(
         rows.iter().all(|r| r.status != RowStatus::NotComputed),
     )?;
     Ok(d)
+}
+
+/// The lengths of the chunks `bifurcation` cuts `n` values into, in order (each `⌈√r⌉`, `r` the
+/// values not yet in a chunk: long chunks first, short ones last), so that a table computed in
+/// parts (`ecc.dask`) continues its values as `bifurcation` does.
+#[pyfunction(name = "bifurcation_chunks")]
+#[pyo3(signature = (n, /))]
+pub fn py_bifurcation_chunks(n: IntArg) -> Result<Vec<usize>> {
+    Ok(BifurcationConfig::default()
+        .chunk
+        .lengths(n.to_u32("n")? as usize))
 }
 
 /// The period doublings of a bifurcation table computed in parts (`ecc.dask`): `value`,

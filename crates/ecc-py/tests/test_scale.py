@@ -151,6 +151,21 @@ def test_design_map_matches_the_cli(ecc_sim_bin: Path, tmp_path: Path) -> None:
     assert np.array_equal(part["speed"], t["speed"][2:], equal_nan=True)
 
 
+def test_bifurcation_chunks_shrink_as_the_root_of_what_is_left() -> None:
+    for n in (0, 1, 2, 40, 400, 1001):
+        lengths = ecc.bifurcation_chunks(n)
+        assert sum(lengths) == n and lengths == sorted(lengths, reverse=True)
+        left: int = n
+        for s in lengths:
+            assert (s - 1) ** 2 < left <= s * s, (n, lengths)
+            left -= s
+    assert ecc.bifurcation_chunks(400)[:4] == [20, 20, 19, 19] and len(ecc.bifurcation_chunks(400)) == 35
+    with pytest.raises(ValueError, match="`n`"):
+        ecc.bifurcation_chunks(-1)
+    with pytest.raises(TypeError):
+        ecc.bifurcation_chunks(4.0)  # type: ignore[arg-type]
+
+
 def test_bad_arguments_are_clear_errors() -> None:
     with pytest.raises(ecc.ScenarioError):
         ecc.bifurcation("nope", "phi", [0.05])

@@ -4,7 +4,7 @@
 
 use ecc_sim::analysis::basin::{self, BasinConfig, Fate};
 use ecc_sim::analysis::bifurcation::{
-    self, BifurcationConfig, OrbitConfig, RowStatus, StepMap, WalkerFamily, WalkerMap,
+    self, BifurcationConfig, Chunking, OrbitConfig, RowStatus, StepMap, WalkerFamily, WalkerMap,
 };
 use ecc_sim::analysis::design::{self, CellStatus, DesignConfig};
 use ecc_sim::analysis::period::Regime;
@@ -476,7 +476,7 @@ fn the_batch_path_is_the_one_by_one_path_bit_for_bit() {
     let cfg = BifurcationConfig {
         transient: 30,
         window: 8,
-        chunk: 4,
+        chunk: Chunking::Fixed(4),
         locate: false,
         ..BifurcationConfig::default()
     };

@@ -24,6 +24,7 @@ _KneedScenarioLike = Union["KneedScenario", Literal["fig12"]]
 __all__ = [
     "basin",
     "bifurcation",
+    "bifurcation_chunks",
     "cycle",
     "design_map",
     "locate_doublings",
@@ -1341,6 +1342,7 @@ def bifurcation(
     start: Optional[ArrayLike] = None,
     threads: Optional[int] = None,
 ) -> _BifurcationTable: ...
+def bifurcation_chunks(n: int, /) -> list[int]: ...
 def locate_doublings(
     scenario: _AnyScenario,
     param: str,

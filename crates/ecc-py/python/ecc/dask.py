@@ -114,11 +114,6 @@ def basin(
     }
 
 
-# The chunk of `ecc.bifurcation` (ecc_sim::analysis::bifurcation::BifurcationConfig::default().chunk):
-# the heads of chunks of this many values continue one another in sequence.
-_BIFURCATION_CHUNK = 16
-
-
 def _bifurcation_part(scenario: str, param: str, values: np.ndarray, kw: dict[str, Any]) -> dict[str, Any]:
     return dict(ecc.bifurcation(scenario, param, values, locate=False, **kw))
 
@@ -135,18 +130,18 @@ def bifurcation(
     locate: bool = True,
     threads: Optional[int] = None,
 ) -> dict[str, Any]:
-    """``ecc.bifurcation`` on the cluster: the chunk heads (every 16th value, walked in sequence)
-    as one task, then the rest of every chunk as one task each, continued from its head's last
-    state; the doublings located here from the merged rows. The same table as
-    ``ecc.bifurcation(scenario, param, values, ...)``."""
+    """``ecc.bifurcation`` on the cluster: the chunk heads (the first value of each of
+    ``ecc.bifurcation_chunks(len(values))``, walked in sequence) as one task, then the rest of
+    every chunk as one task each, continued from its head's last state; the doublings located
+    here from the merged rows. The same table as ``ecc.bifurcation(scenario, param, values, ...)``."""
     name = _name(scenario)
     values = np.asarray(values, dtype=np.float64)
     kw: dict[str, Any] = dict(transient=transient, window=window, tol=tol, threads=threads)
-    c = _BIFURCATION_CHUNK
-    heads = client.submit(_bifurcation_part, name, param, values[::c], dict(kw, walk="heads"), pure=False).result()
+    firsts = np.cumsum([0] + ecc.bifurcation_chunks(len(values)))
+    heads = client.submit(_bifurcation_part, name, param, values[firsts[:-1]], dict(kw, walk="heads"), pure=False).result()
     parts: list[Any] = []
-    for i, a in enumerate(range(0, len(values), c)):
-        rest = values[a + 1 : a + c]
+    for i, (a, b) in enumerate(zip(firsts[:-1], firsts[1:])):
+        rest = values[a + 1 : b]
         mine = heads["point_row"] == i
         start = heads["x"][mine][-1] if heads["status"][i] in ("periodic", "unsettled", "aperiodic") and mine.any() else None
         parts.append(client.submit(_bifurcation_part, name, param, rest, dict(kw, walk="chain", start=start), pure=False) if len(rest) else None)

@@ -4,10 +4,11 @@
 //! Per parameter value: `transient` steps, then the post-impact states of `window` more steps
 //! (section coordinates and step period), and their [`Regime`]. Each value starts from the last
 //! state of the value before it that walked (continuation: the branch followed is kept), the
-//! first from the scenario's initial state. For parallelism the values are cut into chunks of
-//! [`BifurcationConfig::chunk`]: the chunk heads continue one another in sequence, the rest of
-//! each chunk continues from its head in parallel ([`rows`]). The chunk size is fixed, not the
-//! thread count's, so the diagram is the same with any number of threads.
+//! first from the scenario's initial state. For parallelism the values are cut into chunks
+//! ([`BifurcationConfig::chunk`], [`Chunking`]): the chunk heads continue one another in
+//! sequence, the rest of each chunk continues from its head in parallel ([`rows`]). The chunks
+//! depend on the number of values only, not on the number of threads, so the diagram is the
+//! same with any number of threads.
 //!
 //! A period doubling `k → 2k` between two consecutive periodic values `p_a`, `p_b` is located by
 //! bisection on the parameter of `g(p) = mu(p) + 1`, `mu` the most negative real multiplier of the
@@ -274,10 +275,10 @@ pub struct BifurcationConfig {
     pub tol: f64,
     /// The longest period looked for (at most `window / 2`).
     pub max_period: u32,
-    /// Consecutive values per chunk: the chunk heads are walked in sequence, the rest of each
-    /// chunk in parallel ([`rows`]). Fixed, so that the result does not depend on the number of
-    /// threads.
-    pub chunk: usize,
+    /// How the values are cut into chunks: the chunk heads are walked in sequence, the rest of
+    /// each chunk in parallel ([`rows`]). A function of the number of values only, so that the
+    /// result does not depend on the number of threads.
+    pub chunk: Chunking,
     /// Whether to locate the period doublings.
     pub locate: bool,
     /// Settings of the period-k orbits and the bisection.
@@ -291,7 +292,7 @@ impl Default for BifurcationConfig {
             window: 64,
             tol: 1e-6,
             max_period: 32,
-            chunk: 16,
+            chunk: Chunking::Shrinking,
             locate: true,
             orbit: OrbitConfig::default(),
         }
@@ -1122,6 +1123,51 @@ impl<F: Family> MapSource<F::Member> for Chunks<'_, F> {
 
 /// Checks the settings and values.
 ///
+/// How the values of a diagram are cut into chunks of consecutive values ([`rows`]).
+///
+/// The work has a sequential path: the heads, walked one after the other, and after head `c`
+/// the rest of chunk `c`, walked in order. With chunks of `s` values out of `n` that path is
+/// about `n / s + s` values long, shortest at `s = √n`; the rest is packed onto the lanes, and
+/// chunks of one length pack badly when their number is just above a multiple of the lanes
+/// (400 values in 25 chunks of 16 on 8 lanes: 62 value-walks long against an ideal of 50).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Chunking {
+    /// Each chunk `⌈√r⌉` values long, `r` the values not yet in a chunk: long chunks first (their
+    /// heads end first), short ones last, which fill the lanes the long ones leave idle at the
+    /// end, on any number of lanes. 400 values: 35 chunks of 20, 20, 19, … 2, 2; their sequential
+    /// path 36 value-walks, and 102 / 55 / 41 / 36 on 4 / 8 / 12 / 16 lanes against 107 / 62 /
+    /// 47 / 40 for chunks of 16 (a schedule of unit-cost values, one lane walking the heads).
+    Shrinking,
+    /// Chunks of this many values (the last one shorter).
+    Fixed(usize),
+}
+
+impl Chunking {
+    /// The lengths of the chunks of `n` values, in order (empty for none).
+    #[must_use]
+    pub fn lengths(self, n: usize) -> Vec<usize> {
+        let mut out = Vec::new();
+        let mut left = n;
+        while left > 0 {
+            let s = match self {
+                Self::Fixed(s) => s.max(1),
+                Self::Shrinking => {
+                    let r = left.isqrt();
+                    if r * r < left {
+                        r + 1
+                    } else {
+                        r
+                    }
+                }
+            }
+            .min(left);
+            out.push(s);
+            left -= s;
+        }
+        out
+    }
+}
+
 /// # Errors
 /// [`AnalysisError::Invalid`] naming the setting.
 pub fn check(cfg: &BifurcationConfig, values: &[f64]) -> Result<(), AnalysisError> {
@@ -1134,8 +1180,8 @@ pub fn check(cfg: &BifurcationConfig, values: &[f64]) -> Result<(), AnalysisErro
     if !(cfg.tol.is_finite() && cfg.tol > 0.0) {
         return Err(invalid("tol", "a positive number"));
     }
-    if cfg.chunk == 0 {
-        return Err(invalid("chunk", "at least 1"));
+    if cfg.chunk == Chunking::Fixed(0) {
+        return Err(invalid("chunk", "at least 1 value per chunk"));
     }
     let o = &cfg.orbit;
     if !(o.fd_step > 0.0 && o.fd_step < 0.1 && o.tol > 0.0 && o.param_tol > 0.0) {
@@ -1150,7 +1196,7 @@ pub fn check(cfg: &BifurcationConfig, values: &[f64]) -> Result<(), AnalysisErro
 /// The first value of every chunk (`heads`), walked in sequence: each from the last state of
 /// the previous head that walked (a continuation in steps of one chunk), retried from the
 /// scenario's initial state when that falls. Sequential: the spine that makes the chunks
-/// continue one another, at `1 / chunk` of the diagram's work.
+/// continue one another, at `1 / chunk length` of the diagram's work.
 pub fn skeleton<F: Family>(f: &F, heads: &[f64], cfg: &BifurcationConfig, ctl: &Control) -> Vec<Row> {
     let mut last: Option<SectionPoint> = None;
     heads
@@ -1229,9 +1275,15 @@ pub fn rows<F: Family>(
     ctl: &Control,
 ) -> Result<Vec<Row>, AnalysisError> {
     check(cfg, values)?;
-    let heads: Vec<f64> = values.iter().step_by(cfg.chunk).copied().collect();
-    let chunks: Vec<(Option<SectionPoint>, &[f64])> =
-        values.chunks(cfg.chunk).map(|c| (None, &c[1..])).collect();
+    let mut heads = Vec::new();
+    let mut chunks: Vec<(Option<SectionPoint>, &[f64])> = Vec::new();
+    let mut left = values;
+    for len in cfg.chunk.lengths(values.len()) {
+        let (c, r) = left.split_at(len);
+        heads.push(c[0]);
+        chunks.push((None, &c[1..]));
+        left = r;
+    }
     let spine = Spine {
         heads: &heads,
         claimed: AtomicBool::new(false),
@@ -1541,6 +1593,52 @@ mod tests {
         // Its multiplier -r^2 + 2 r + 4.
         let mu = o.most_negative_real().unwrap();
         assert!((mu - (-r * r + 2.0 * r + 4.0)).abs() < 1e-6, "{mu}");
+    }
+
+    /// The lengths of a unit-cost schedule of the chunks on `lanes` lanes, one of them walking
+    /// the heads in sequence first (head `c` ends at time `c + 1`), each chunk's rest taken by
+    /// the lane free first once its head has ended: the model behind [`Chunking`]'s numbers.
+    fn makespan(lengths: &[usize], lanes: usize) -> usize {
+        let mut free = vec![0; lanes];
+        free[lanes - 1] = lengths.len();
+        for (c, &len) in lengths.iter().enumerate() {
+            let k = (0..lanes).min_by_key(|&k| free[k]).unwrap();
+            free[k] = free[k].max(c + 1) + len - 1;
+        }
+        free.into_iter().max().unwrap()
+    }
+
+    #[test]
+    fn shrinking_chunks_are_the_ceiling_root_of_what_is_left_and_cover_the_values() {
+        for n in 0..3000 {
+            let l = Chunking::Shrinking.lengths(n);
+            assert_eq!(l.iter().sum::<usize>(), n);
+            let mut left = n;
+            for &s in &l {
+                // The least s with s^2 >= left.
+                assert!(s * s >= left && (s - 1) * (s - 1) < left, "n {n}: {s} of {left}");
+                left -= s;
+            }
+            assert!(l.windows(2).all(|w| w[0] >= w[1]), "n {n}: {l:?}");
+            let f = Chunking::Fixed(16).lengths(n);
+            assert_eq!(f.len(), n.div_ceil(16));
+            assert!(f.iter().rev().skip(1).all(|&s| s == 16) && f.iter().sum::<usize>() == n);
+        }
+        assert_eq!(Chunking::Shrinking.lengths(400)[..4], [20, 20, 19, 19]);
+        assert_eq!(Chunking::Shrinking.lengths(400).len(), 35);
+        // The numbers of the doc: shorter schedules than chunks of 16 on any number of lanes.
+        let shrinking = Chunking::Shrinking.lengths(400);
+        let fixed = Chunking::Fixed(16).lengths(400);
+        let got: Vec<_> = [4, 8, 12, 16]
+            .map(|l| (makespan(&shrinking, l), makespan(&fixed, l)))
+            .into();
+        assert_eq!(got, [(102, 107), (55, 62), (41, 47), (36, 40)]);
+        for lanes in 2..64 {
+            assert!(
+                makespan(&shrinking, lanes) <= makespan(&fixed, lanes),
+                "{lanes} lanes"
+            );
+        }
     }
 
     #[test]

@@ -277,8 +277,8 @@ fn cycle_points(s: &AnyStudy, given: Option<Vec<SectionPoint>>, ctl: &Control) -
 /// on the parameter and confirmed by a multiplier of the period-k orbit crossing −1 (unless
 /// `locate` is false). Each value continues from the one before it (the branch is kept); the
 /// values are cut into chunks (`bifurcation_chunks`) whose heads continue one another in
-/// sequence and whose rest runs in parallel (`walk="chunked"`). The parts a cluster cuts this into (`ecc.dask`):
-/// `walk="heads"` walks every value as a chunk head (in sequence, each from the last head that
+/// sequence and whose rest runs in parallel (`walk="chunked"`). The parts a cluster cuts this
+/// into (`ecc.dask`): `walk="heads"` walks every value as a chunk head (in sequence, each from the last head that
 /// walked, retried from the initial state after a fall); `walk="chain"` walks the values as the
 /// rest of one chunk, from `start` (a (3,) section point: the head's last state; default the
 /// initial state).

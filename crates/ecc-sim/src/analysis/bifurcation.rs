@@ -1121,8 +1121,6 @@ impl<F: Family> MapSource<F::Member> for Chunks<'_, F> {
     }
 }
 
-/// Checks the settings and values.
-///
 /// How the values of a diagram are cut into chunks of consecutive values ([`rows`]).
 ///
 /// The work has a sequential path: the heads, walked one after the other, and after head `c`
@@ -1168,6 +1166,8 @@ impl Chunking {
     }
 }
 
+/// Checks the settings and values.
+///
 /// # Errors
 /// [`AnalysisError::Invalid`] naming the setting.
 pub fn check(cfg: &BifurcationConfig, values: &[f64]) -> Result<(), AnalysisError> {
@@ -1196,7 +1196,7 @@ pub fn check(cfg: &BifurcationConfig, values: &[f64]) -> Result<(), AnalysisErro
 /// The first value of every chunk (`heads`), walked in sequence: each from the last state of
 /// the previous head that walked (a continuation in steps of one chunk), retried from the
 /// scenario's initial state when that falls. Sequential: the spine that makes the chunks
-/// continue one another, at `1 / chunk length` of the diagram's work.
+/// continue one another, one value per chunk of the diagram's work.
 pub fn skeleton<F: Family>(f: &F, heads: &[f64], cfg: &BifurcationConfig, ctl: &Control) -> Vec<Row> {
     let mut last: Option<SectionPoint> = None;
     heads

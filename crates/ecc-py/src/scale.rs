@@ -803,7 +803,9 @@ pub fn py_mfpt<'py>(
 /// rounds of `pilot` steps until it has fallen 50 times, at most 200 000 steps: fewer falls
 /// say the mesh may not reach the states the walk falls from), `iterations`, `complete`.
 /// `mfpt` and `mfpt_start` are NaN when `lambda2 >= 1`: a fall rate below the mesh's
-/// resolution.
+/// resolution; all three are NaN when the chain's iterations do not settle (20 000 rounds) or
+/// its mass goes negative. A chain past 2**26 transitions is a `ValueError` naming `nodes`;
+/// `pilot` above 200 000 raises the pilot's cap with it.
 #[pyfunction(name = "markov_mfpt")]
 #[pyo3(signature = (scenario, sigma, /, *, nodes = (IntArg::of(20), IntArg::of(16), IntArg::of(10), IntArg::of(4)), pilot = IntArg::of(4000), seed = IntArg::of(0), start = None, threads = None))]
 #[pyo3(
@@ -828,6 +830,12 @@ pub fn py_markov_mfpt<'py>(
         pilot: pilot.to_u32("pilot")?,
         seed: seed.to::<u64>("seed")?,
         ..MarkovConfig::default()
+    };
+    // The pilot's cap is not an argument here: a longer `pilot` raises it rather than being
+    // refused in the name of a setting the caller cannot see.
+    let cfg = MarkovConfig {
+        pilot_max: cfg.pilot_max.max(cfg.pilot),
+        ..cfg
     };
     cfg.validate().map_err(analysis_err)?;
     let start_pt = start.map(|a| start_arg(&a)).transpose()?;

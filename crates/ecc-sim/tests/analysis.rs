@@ -259,6 +259,30 @@ fn the_markov_chain_is_built_from_the_walk_and_is_the_same_on_any_number_of_thre
     // On smooth ground there is no chain to build: an error that says so, not a NaN.
     let e = markov_mfpt(&s, &start, &MarkovConfig { sigma: 0.0, ..cfg }, &Control::none()).unwrap_err();
     assert!(e.to_string().contains("sigma"), "{e}");
+    // Settings whose walk would not end or whose buffers would not be bounded are refused by
+    // name before anything walks.
+    for (bad, name) in [
+        (MarkovConfig { scan: 1001, ..cfg }, "scan"),
+        (MarkovConfig { scan: 2, ..cfg }, "scan"),
+        (MarkovConfig { z_tol: 1e-12, ..cfg }, "z_tol"),
+        (
+            MarkovConfig {
+                z_tol: f64::NAN,
+                ..cfg
+            },
+            "z_tol",
+        ),
+        (
+            MarkovConfig {
+                nodes: [64, 64, 64, 64],
+                ..cfg
+            },
+            "nodes",
+        ),
+    ] {
+        let e = bad.validate().unwrap_err();
+        assert!(e.to_string().contains(name), "{name}: {e}");
+    }
     // Stopped at once: marked incomplete, nothing made up.
     let stopped = markov_mfpt(
         &s,

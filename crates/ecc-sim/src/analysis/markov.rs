@@ -59,6 +59,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 /// A point of the chain: the section point and the slope it lies on, `(x_0, x_1, x_2, phi)`.
 pub type ChainPoint = Vector4<f64>;
@@ -121,11 +122,13 @@ impl Default for MarkovConfig {
 /// The chain's estimate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MarkovMfpt {
-    /// The largest eigenvalue of `Q`: the per-step probability of not falling, metastably.
+    /// The largest eigenvalue of `Q`: the per-step probability of not falling, metastably. NaN
+    /// when the power iteration has not settled in its 20 000 rounds or its mass went negative
+    /// (the interpolation's negative weights): no estimate.
     pub lambda2: f64,
     /// `1 / (1 - lambda2)`, steps; NaN when `lambda2 >= 1`: a fall rate below the mesh's
     /// resolution (the interpolation's error on `lambda2`, a few 1e-4 on the default mesh),
-    /// for Monte Carlo to measure.
+    /// for Monte Carlo to measure; NaN with `lambda2`.
     pub mfpt: f64,
     /// The expected number of steps tried before a fall (the falling step included) from the
     /// gait's cycle: what the Monte Carlo of [`super::terrain`] estimates (NaN as `mfpt`).
@@ -197,6 +200,13 @@ impl MarkovConfig {
     }
 }
 
+/// The most transitions a chain may hold (16 bytes each: 1 GiB).
+pub const MAX_TRANSITIONS: usize = 1 << 26;
+
+/// The most iterations of the power iteration and of the start's MFPT; past them the estimate
+/// is NaN (a chain whose second eigenvalue is that close to its third).
+const MAX_ITERATIONS: u32 = 20_000;
+
 fn check(cfg: &MarkovConfig) -> Result<(), AnalysisError> {
     if !(cfg.sigma.is_finite() && cfg.sigma > 0.0) {
         return Err(invalid(
@@ -230,11 +240,13 @@ fn check_mesh(cfg: &MarkovConfig) -> Result<(), AnalysisError> {
     if !(2.0..=8.0).contains(&cfg.z_max) {
         return Err(invalid("z_max", "from 2 to 8 standard deviations"));
     }
-    if cfg.scan < 3 {
-        return Err(invalid("scan", "at least 3 points"));
+    if !(3..=1000).contains(&cfg.scan) {
+        return Err(invalid("scan", "3 to 1000 points"));
     }
-    if !(cfg.z_tol > 0.0 && cfg.z_tol <= 0.1) {
-        return Err(invalid("z_tol", "in (0, 0.1]"));
+    // Below 1e-9 a bisection on z (|z| <= 8) nears the spacing of doubles, where the midpoint
+    // is an end and the interval stops shrinking.
+    if !(1e-9..=0.1).contains(&cfg.z_tol) {
+        return Err(invalid("z_tol", "from 1e-9 to 0.1"));
     }
     if !(1..=8).contains(&cfg.per_unit) {
         return Err(invalid("per_unit", "1 to 8 points per unit of z"));
@@ -771,17 +783,37 @@ pub fn markov_mfpt<S: Study>(
             Some(model.state_from_section(&SectionPoint::new(y[0], y[1], y[2])))
         })
         .collect();
+    // The rows' entries counted as the blocks end: a mesh whose chain would outgrow
+    // MAX_TRANSITIONS stops there with an error, not an exhausted memory.
+    let entries = AtomicUsize::new(0);
+    let too_big = AtomicBool::new(false);
     let rows: Vec<Option<Vec<Row>>> = states
         .par_chunks(BLOCK)
         .map(|block| {
-            if (ctl.stop)() {
+            if (ctl.stop)() || too_big.load(Ordering::Relaxed) {
                 return None;
             }
             let r = transitions(s, block, phi0, cfg, &mesh, &gl, ctl);
+            if let Some(rows) = &r {
+                let e: usize = rows.iter().map(|r| r.entries.len()).sum();
+                if entries.fetch_add(e, Ordering::Relaxed) + e > MAX_TRANSITIONS {
+                    too_big.store(true, Ordering::Relaxed);
+                }
+            }
             (ctl.progress)(block.len() as u64);
             r
         })
         .collect();
+    if too_big.load(Ordering::Relaxed) {
+        return Err(invalid(
+            "nodes",
+            format!(
+                "a chain of at most {MAX_TRANSITIONS} transitions (16 bytes each); this mesh of {n} states \
+                 passed that after {} of them: fewer nodes",
+                entries.load(Ordering::Relaxed)
+            ),
+        ));
+    }
     if rows.iter().any(Option::is_none) {
         return Ok(incomplete(pilot_steps, pilot_steps, pilot_falls));
     }
@@ -810,22 +842,37 @@ pub fn markov_mfpt<S: Study>(
     let mut lambda = 0.0;
     let mut iterations = 0;
     let mass0: f64 = pi.iter().sum();
+    // An empty start row: the start falls in one step (lambda 0, MFPT 1). A negative mass
+    // (the interpolation's negative weights) is no distribution: no estimate.
+    if mass0 < 0.0 {
+        lambda = f64::NAN;
+    }
     if mass0 > 0.0 {
         pi.iter_mut().for_each(|v| *v /= mass0);
-        for it in 1..=1_000_000u32 {
+        lambda = f64::NAN;
+        for it in 1..=MAX_ITERATIONS {
             apply(&pi, &mut next);
             let mass: f64 = next.iter().sum();
             iterations = it;
-            if mass <= 0.0 {
+            if mass == 0.0 {
+                // Everything falls on the next step.
                 lambda = 0.0;
+                break;
+            }
+            if mass.is_nan() || mass < 0.0 {
+                lambda = f64::NAN;
                 break;
             }
             next.iter_mut().for_each(|v| *v /= mass);
             core::mem::swap(&mut pi, &mut next);
-            let done = (mass - lambda).abs() <= 1e-14 * mass && it > 10;
+            let done = (mass - lambda).abs() <= 1e-13 * mass && it > 10;
             lambda = mass;
             if done {
                 break;
+            }
+            if it == MAX_ITERATIONS {
+                // Not settled: a number here would be a guess.
+                lambda = f64::NAN;
             }
             // One iteration over the rows takes milliseconds on a large mesh: ask every time,
             // and an iteration stopped short is no estimate.
@@ -847,13 +894,16 @@ pub fn markov_mfpt<S: Study>(
     };
     // lambda2 >= 1 says the fall rate is below what the mesh resolves (the interpolation's
     // negative weights let the chain err on either side of 1), not that the walk never falls.
-    let mfpt_start = if lambda >= 1.0 {
+    let mfpt_start = if lambda.is_nan() || lambda >= 1.0 {
         f64::NAN
     } else {
         let mut m = vec![1.0; n];
         let mut prev_est = f64::NAN;
         let mut est = f64::NAN;
-        for it in 1..=1_000_000u32 {
+        // The extrapolation multiplies the rounding of `after - before` by lambda / (1 - lambda),
+        // about the MFPT: the tolerance grows with it, or a long MFPT would never settle.
+        let tol = 1e-11_f64.max(64.0 * f64::EPSILON * lambda / (1.0 - lambda));
+        for it in 1..=MAX_ITERATIONS {
             let before = start_of(&m);
             // m <- 1 + Q m (Q acting on the right: row i's entries are its next states).
             let mut m2 = vec![1.0; n];
@@ -863,7 +913,11 @@ pub fn markov_mfpt<S: Study>(
             m = m2;
             let after = start_of(&m);
             est = after + (after - before) * lambda / (1.0 - lambda);
-            if it > 10 && (est - prev_est).abs() <= 1e-11 * est.abs() {
+            if it > 10 && (est - prev_est).abs() <= tol * est.abs() {
+                break;
+            }
+            if it == MAX_ITERATIONS {
+                est = f64::NAN;
                 break;
             }
             if (ctl.stop)() {

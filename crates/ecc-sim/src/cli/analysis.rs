@@ -990,8 +990,13 @@ fn mfpt_of<S: CliScenario>(
         for (i, r) in t.rows.iter().enumerate() {
             let fmt = |v: f64| if v.is_finite() { format!("{v:.1}") } else { "inf".into() };
             let chain_says = match (chain.get(i).and_then(Option::as_ref), chain_notes.get(i)) {
-                (Some(c), _) if c.complete && c.mfpt_start.is_nan() => format!(
+                (Some(c), _) if c.complete && c.lambda2 >= 1.0 => format!(
                     "   chain: a fall rate below its mesh's resolution (lambda2 {:.5})",
+                    c.lambda2
+                ),
+                (Some(c), _) if c.complete && c.mfpt_start.is_nan() => format!(
+                    "   chain: no estimate (lambda2 {:.5}): its iterations did not settle, or its \
+                     distribution's mass went negative",
                     c.lambda2
                 ),
                 (Some(c), _) if c.complete => format!(

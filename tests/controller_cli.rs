@@ -340,9 +340,15 @@ fn a_held_terminal_costs_redraws_not_ticks() {
         .and_then(|r| r.split(' ').next())
         .and_then(|n| n.parse::<u64>().ok())
         .unwrap_or_else(|| panic!("no missed-records note in {drawn:?}"));
-    // The channel holds 256 records; the rest of the 2000 were dropped.
+    // The status thread took what the terminal's buffer let it draw before the hold bit, plus its
+    // channel's 256 records (about 500 in all here, 420 on a host that skipped a third of the
+    // deadlines); every other record of the walk was dropped and counted, however many ticks
+    // the host allowed. A loop that waited for the terminal would miss none.
     println!("held terminal: {missed} of {ticks} records missed by the status line");
-    assert!(missed >= 1000, "{drawn:?}");
+    assert!(
+        missed * 2 >= ticks && ticks.saturating_sub(missed) <= 800,
+        "{missed} of {ticks}: {drawn:?}"
+    );
 }
 
 /// Issue 13, item 1: real-time is asked for by default and a refusal is not an error. The

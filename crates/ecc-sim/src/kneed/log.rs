@@ -5,8 +5,8 @@ use super::record::{KneedRunEnd, KneedSample, KneedSimResult, KneedStepSummary};
 use super::scenario::KneedScenario;
 use crate::log::order::{Due, TimeOrder};
 use crate::log::schema::{
-    boolean, integer, line_type, number, numbers, object, string, FgColor, FgEntity, FgLine, FgPose,
-    FgSceneUpdate, FgSphere, FgTime, FgVec3, StateMsg, StepMsg, Topic,
+    boolean, integer, line_type, number, numbers, object, step_properties, string, FgColor, FgEntity, FgLine,
+    FgPose, FgSceneUpdate, FgSphere, FgTime, FgVec3, StateMsg, StepMsg, Topic,
 };
 use crate::log::{ChannelSpec, LogError, LogMeta, LogOptions, McapLogger, WORLD_FRAME};
 use crate::output::{OutputFile, OutputPath};
@@ -278,48 +278,32 @@ pub fn kneed_schemas() -> Vec<(&'static str, &'static str, Value)> {
             object(
                 "ecc.kneed.StepSummary",
                 "Summary of one step and its knee cycle, stamped at its end",
-                vec![
-                    ("t", number("end of the step, s")),
-                    ("index", integer("step number, 0-based")),
-                    ("t_start", number("start time, s")),
-                    ("period", number("duration, s")),
-                    ("length", number("step length along the ground, m")),
-                    ("speed", number("length / period, m/s")),
-                    ("energy_input", number("mechanical work put in, J")),
-                    ("actuator_work", number("positive-and-negative actuator work, J")),
-                    ("cost_of_transport", number("actuator_work / (m_total g length)")),
-                    ("max_abs_u1", number("largest |u1|, N m")),
-                    ("max_abs_u2", number("largest |u2|, N m")),
-                    (
-                        "zmp_range",
-                        numbers(2, "ZMP [min, max], m; null when never defined"),
-                    ),
-                    (
-                        "post_impact",
-                        kneed_state_schema("post-impact state at the step's end"),
-                    ),
-                    (
-                        "t_lock_on",
-                        number("lock-on time, s; null when it did not happen"),
-                    ),
-                    (
-                        "t_lock_off",
-                        number("lock-off time, s; null when it did not happen"),
-                    ),
-                    (
-                        "t_knee_strike",
-                        number("knee-strike time, s; null when it did not happen"),
-                    ),
-                    ("lock_knee_angle", number("knee angle at the lock, rad")),
-                    (
-                        "energy_change",
-                        numbers(
-                            4,
-                            "energy change at lock on, lock off, knee strike, heel strike, J",
+                step_properties(kneed_state_schema("post-impact state at the step's end"))
+                    .into_iter()
+                    .chain([
+                        (
+                            "t_lock_on",
+                            number("lock-on time, s; null when it did not happen"),
                         ),
-                    ),
-                    ("min_swing_clearance", number("smallest swing-foot clearance, m")),
-                ],
+                        (
+                            "t_lock_off",
+                            number("lock-off time, s; null when it did not happen"),
+                        ),
+                        (
+                            "t_knee_strike",
+                            number("knee-strike time, s; null when it did not happen"),
+                        ),
+                        ("lock_knee_angle", number("knee angle at the lock, rad")),
+                        (
+                            "energy_change",
+                            numbers(
+                                4,
+                                "energy change at lock on, lock off, knee strike, heel strike, J",
+                            ),
+                        ),
+                        ("min_swing_clearance", number("smallest swing-foot clearance, m")),
+                    ])
+                    .collect(),
                 &[],
             ),
         ),

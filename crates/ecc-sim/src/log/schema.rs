@@ -742,26 +742,32 @@ fn step_schema() -> Value {
     object(
         "ecc.StepSummary",
         "Summary of one walking step, stamped at its end",
-        vec![
-            ("t", number("end of the step, s")),
-            ("index", integer("step number, 0-based")),
-            ("t_start", number("start time, s")),
-            ("period", number("duration, s")),
-            ("length", number("step length along the ground, m")),
-            ("speed", number("length / period, m/s")),
-            ("energy_input", number("mechanical work put in, J")),
-            ("actuator_work", number("positive-and-negative actuator work, J")),
-            ("cost_of_transport", number("actuator_work / (m_total g length)")),
-            ("max_abs_u1", number("largest |u1|, N m")),
-            ("max_abs_u2", number("largest |u2|, N m")),
-            (
-                "zmp_range",
-                numbers(2, "ZMP [min, max], m; null when never defined"),
-            ),
-            ("post_impact", state_schema("post-impact state at the step's end")),
-        ],
+        step_properties(state_schema("post-impact state at the step's end")),
         &[],
     )
+}
+
+/// The properties of a [`StepMsg`] of any walker, `post_impact` its post-impact state's schema:
+/// `/steps`, and the common part of the kneed biped's `/kneed/steps`.
+pub(crate) fn step_properties(post_impact: Value) -> Vec<(&'static str, Value)> {
+    vec![
+        ("t", number("end of the step, s")),
+        ("index", integer("step number, 0-based")),
+        ("t_start", number("start time, s")),
+        ("period", number("duration, s")),
+        ("length", number("step length along the ground, m")),
+        ("speed", number("length / period, m/s")),
+        ("energy_input", number("mechanical work put in, J")),
+        ("actuator_work", number("positive-and-negative actuator work, J")),
+        ("cost_of_transport", number("actuator_work / (m_total g length)")),
+        ("max_abs_u1", number("largest |u1|, N m")),
+        ("max_abs_u2", number("largest |u2|, N m")),
+        (
+            "zmp_range",
+            numbers(2, "ZMP [min, max], m; null when never defined"),
+        ),
+        ("post_impact", post_impact),
+    ]
 }
 
 fn outcome_schema() -> Value {

@@ -872,6 +872,9 @@ impl<F: Family> Chunks<'_, F> {
                             continue;
                         }
                     }
+                    if self.spine_waits() {
+                        return false;
+                    }
                     let Some((c, start)) = self.take_chunk() else {
                         return false;
                     };
@@ -962,6 +965,29 @@ impl<F: Family> Chunks<'_, F> {
             points: Vec::with_capacity(self.cfg.window as usize),
             busy: false,
         })
+    }
+
+    /// Whether this thread's idle lanes leave the chunks to others for now: while it walks the
+    /// heads, until enough chunks are ready to fill all of its idle lanes at once. Its heads are
+    /// then walked alone, at the speed of a walker on its own (twice a lane's,
+    /// [`crate::hybrid::HybridLanes`]), so the heads end, and the chunks open, twice as fast
+    /// while the other threads' lanes fill: the start-up of the diagram, when few chunks are
+    /// open, is what bounds its scaling over threads. One thread alone gathers its lanes' worth
+    /// of chunks the same way before it walks them beside the heads.
+    fn spine_waits(&self) -> bool {
+        let Some(sp) = self.spine else {
+            return false;
+        };
+        if !self.slots.iter().any(|s| matches!(s, Slot::Spine { .. })) {
+            return false;
+        }
+        let idle = self.slots.iter().filter(|s| matches!(s, Slot::Idle)).count();
+        let ready = sp
+            .ended
+            .load(Ordering::Acquire)
+            .min(self.chunks.len())
+            .saturating_sub(self.next.load(Ordering::Acquire));
+        ready < idle
     }
 
     /// The next chunk not yet begun whose start is known, and its start (`None` when there is
@@ -1261,7 +1287,9 @@ fn shares<F: Family>(walks: usize) -> (usize, usize) {
 
 /// The rows of the diagram of `f` over `values` (no doublings): the chunk heads in sequence
 /// ([`skeleton`]'s rows) and the rest of every chunk in parallel ([`fill`]'s), the heads on one
-/// lane beside the chunks, a chunk begun as soon as its head has ended. Each value continues
+/// lane beside the chunks, a chunk begun as soon as its head has ended. The heads' thread walks
+/// them alone until it has chunks for all of its lanes (twice as fast as in company: the
+/// chunks open sooner while the other threads fill their lanes). Each value continues
 /// from the value before it, but at the chunk heads, which continue from the previous head:
 /// the branch followed is kept along the whole diagram, and the rows do not depend on the number
 /// of threads (nor on which thread or lane walks what).
@@ -1606,6 +1634,87 @@ mod tests {
             free[k] = free[k].max(c + 1) + len - 1;
         }
         free.into_iter().max().unwrap()
+    }
+
+    /// The length, in half units, of [`rows`]' schedule of unit-cost values on `threads`
+    /// threads of `lanes` lanes: thread 0 walks the heads on one of its lanes, the others take
+    /// each chunk once its head has ended, a value takes a unit on a lane in company and half a
+    /// unit on a thread's only busy lane (a walker alone, [`crate::hybrid::HybridLanes`]). With
+    /// `gather`, the heads' thread leaves the chunks to the others until enough are ready to
+    /// fill its idle lanes ([`Chunks::spine_waits`]); without, it takes them as they come.
+    fn schedule(lengths: &[usize], threads: usize, lanes: usize, gather: bool) -> usize {
+        // Per lane: `None` idle, or (chunk, values left after the one walked, half units left of
+        // it); the heads' lane is chunk `usize::MAX`.
+        let mut lane: Vec<Vec<Option<(usize, usize, usize)>>> = vec![vec![None; lanes]; threads];
+        lane[0][0] = Some((usize::MAX, lengths.len() - 1, 2));
+        let (mut ended, mut next, mut ticks) = (0, 0, 0);
+        loop {
+            for th in &mut lane {
+                let heads = th.iter().any(|l| matches!(l, Some((usize::MAX, ..))));
+                for k in 0..lanes {
+                    let idle = th.iter().filter(|l| l.is_none()).count();
+                    if th[k].is_some() || (gather && heads && ended - next < idle) {
+                        continue;
+                    }
+                    // A chunk's rest, once its head has ended (a chunk of one value has none).
+                    while next < ended && lengths[next] == 1 {
+                        next += 1;
+                    }
+                    if next < ended {
+                        th[k] = Some((next, lengths[next] - 2, 2));
+                        next += 1;
+                    }
+                }
+            }
+            if next == lengths.len() && lane.iter().flatten().all(Option::is_none) {
+                return ticks;
+            }
+            ticks += 1;
+            for th in &mut lane {
+                let speed = if th.iter().flatten().count() == 1 { 2 } else { 1 };
+                for l in th.iter_mut() {
+                    let Some((c, left, work)) = l else { continue };
+                    *work = work.saturating_sub(speed);
+                    if *work == 0 {
+                        if *c == usize::MAX {
+                            ended += 1;
+                        }
+                        *l = if *left == 0 {
+                            None
+                        } else {
+                            Some((*c, *left - 1, 2))
+                        };
+                    }
+                }
+            }
+        }
+    }
+
+    /// Walking the heads alone while the other threads fill their lanes shortens the schedule
+    /// on any number of threads; on 1 and 2 threads of 4 lanes (this host) from 102 and 55 units
+    /// (1.85x) to 101 and 52.5 (1.92x).
+    #[test]
+    fn heads_walked_alone_shorten_the_schedule() {
+        let l = Chunking::Shrinking.lengths(400);
+        // Taken as they come, and half a unit alone: the unit-cost model's numbers, the tail's
+        // walker alone aside.
+        assert_eq!(makespan(&l, 4), 102);
+        assert_eq!(makespan(&l, 8), 55);
+        let got: Vec<_> = (1..=2).map(|t| schedule(&l, t, 4, true)).collect();
+        assert_eq!(got, [202, 105]);
+        for threads in 1..=16 {
+            for n in [50, 400, 3000] {
+                let l = Chunking::Shrinking.lengths(n);
+                let (gather, greedy) = (schedule(&l, threads, 4, true), schedule(&l, threads, 4, false));
+                assert!(
+                    gather <= greedy,
+                    "{threads} threads, {n} values: {gather} > {greedy}"
+                );
+                // Never below the work's bound: a thread walks at most four half units a tick
+                // (four lanes in company, or two alone).
+                assert!(gather * threads * 4 >= 2 * n, "{threads} threads, {n} values");
+            }
+        }
     }
 
     #[test]

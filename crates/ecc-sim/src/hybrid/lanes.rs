@@ -38,8 +38,14 @@ type L = Lanes<LANES>;
 #[derive(Debug, Clone)]
 pub struct HybridLanes<C: Controller> {
     sims: Vec<Hybrid<C>>,
-    /// Whether lane `i`'s state lives in the lanes (loaded and not ended).
+    /// Whether lane `i`'s state lives in the lanes (loaded, not ended, not walking [`Self::solo`]).
     live: [bool; LANES],
+    /// Whether the one simulation held walks alone, on its own [`Hybrid::advance`] (its state in
+    /// the simulation, not in the lanes): a round of the lanes costs about two scalar advances
+    /// (172 ns for four walkers against 85 ns for one), so a walker with no company runs twice
+    /// as fast on its own — the chain of a bifurcation diagram's heads, the last walk of a
+    /// basin or a set of rollouts.
+    solo: bool,
     s: Soa,
 }
 
@@ -72,6 +78,7 @@ impl<C: Controller> Default for HybridLanes<C> {
         Self {
             sims: Vec::with_capacity(LANES),
             live: [false; LANES],
+            solo: false,
             s: Soa {
                 t: z,
                 x: [z; 6],
@@ -120,6 +127,11 @@ impl<C: Controller> HybridLanes<C> {
     /// When it already holds [`LANES`].
     pub fn push(&mut self, sim: Hybrid<C>) {
         assert!(self.sims.len() < LANES, "at most {LANES} simulations");
+        if self.solo {
+            // Company: the one that walked alone goes back into its lane.
+            self.solo = false;
+            self.load(0);
+        }
         self.sims.push(sim);
         let i = self.sims.len() - 1;
         self.load(i);
@@ -127,6 +139,7 @@ impl<C: Controller> HybridLanes<C> {
     }
     /// Simulation `k`, brought up to date, taken out (the last one takes its place).
     pub fn remove(&mut self, k: usize) -> Hybrid<C> {
+        self.solo = false;
         self.store(k);
         let last = self.sims.len() - 1;
         if k != last {
@@ -284,6 +297,14 @@ impl<C: Controller> HybridLanes<C> {
     pub fn advance_all(&mut self, out: &mut [Advance]) {
         let n = self.sims.len();
         if n == 0 {
+            return;
+        }
+        if n == 1 {
+            if !self.solo {
+                self.store(0);
+                (self.live[0], self.solo) = (false, true);
+            }
+            out[0] = self.sims[0].advance();
             return;
         }
         let end = flow(&self.sims, &self.s);
@@ -615,6 +636,56 @@ mod tests {
             .collect();
         let events = assert_lanes_match_scalar(&sims, 3000);
         assert!(events >= 16, "{events} events");
+    }
+
+    /// A walker alone in the batch walks on its own advance, and back in its lane when another
+    /// joins: the same advances as the scalar path through every change of company (one, two,
+    /// one, four, one), heel strikes included.
+    #[test]
+    fn a_walker_alone_then_in_company_is_the_scalar_path_bit_for_bit() {
+        let text = include_str!("../../../../scenarios/goswami.toml");
+        let s = Scenario::from_toml(text, "goswami").unwrap();
+        let sim = |phi: f64| {
+            let sc = s.with_param("phi", phi).unwrap();
+            Hybrid::new(sc.model, sc.sim, sc.controller, 0.0, sc.x0).unwrap()
+        };
+        let mut one = vec![sim(0.0525)];
+        let mut lanes = HybridLanes::default();
+        lanes.push(one[0].clone());
+        let mut out = vec![Advance::Grid; LANES];
+        let mut events = 0;
+        // Company at these calls: `n` walkers from then on.
+        let plan = [(0, 1), (613, 2), (1400, 1), (2101, 4), (2950, 1)];
+        for k in 0..4000 {
+            if let Some(&(_, n)) = plan.iter().find(|(at, _)| *at == k) {
+                while lanes.len() > n {
+                    let i = lanes.len() - 1;
+                    let back = lanes.remove(i);
+                    let o = one.remove(i);
+                    assert!(back.point() == o.point(), "call {k}: points differ");
+                    assert_eq!(back.rk4_steps(), o.rk4_steps(), "call {k}");
+                }
+                while lanes.len() < n {
+                    let phi = 0.05 + 0.004 * lanes.len() as f64;
+                    one.push(sim(phi));
+                    lanes.push(one.last().unwrap().clone());
+                }
+                assert!(!lanes.solo, "call {k}: a change of company ends walking alone");
+            }
+            lanes.advance_all(&mut out);
+            assert_eq!(lanes.solo, lanes.len() == 1, "call {k}");
+            for (i, s) in one.iter_mut().enumerate() {
+                let a = s.advance();
+                assert_eq!(a, out[i], "walker {i}, call {k}");
+                events += usize::from(matches!(a, Advance::Event(_)));
+                assert_eq!(lanes.t(i).to_bits(), s.t().to_bits(), "walker {i}, call {k}");
+            }
+        }
+        assert!(events >= 4, "{events} events: the walks should strike heels");
+        let back = lanes.remove(0);
+        assert!(back.point() == one[0].point());
+        assert_eq!(back.anchor, one[0].anchor);
+        assert_eq!(back.n_next, one[0].n_next);
     }
 
     /// The baseline build of the flow equals the AVX2 one (which `advance_all` takes on a CPU

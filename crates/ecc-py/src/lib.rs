@@ -17,7 +17,7 @@
 //! | [`mcap_io`] | `write_mcap`, `read_mcap`, `McapLog` |
 //! | [`kneed`] | `KneedParams`, `KneedModel` (M, C, g, energies, kinematics, knee strike, heel strike), `KneeStrike`, `KneedHeelStrike`, `KneedEcc` |
 //! | [`kneed_sim`] | `KneedScenario`, `KneedSimResult`, `KneedEvent`, `KneedStepSummary`, `KneedOutcome`; the kneed branches of `simulate` and `fixed_point` |
-//! | [`scale`] | `cycle`, `bifurcation`, `bifurcation_chunks`, `locate_doublings`, `basin`, `mfpt`, `markov_mfpt`, `mfpt_estimate`, `design_map` (on every core; `ecc.dask` on a cluster) |
+//! | [`scale`] | `cycle`, `bifurcation`, `bifurcation_chunks`, `locate_doublings`, `basin`, `mfpt`, `markov_mfpt` (and its parts `markov_plan`, `markov_rows`, `markov_estimate`), `mfpt_estimate`, `design_map` (on every core; `ecc.dask` on a cluster) |
 //! | [`errors`] | `ParamError`, `StateError`, `ScenarioError`, `PoincareError`, `LogError` |
 #![warn(missing_docs)]
 #![deny(unsafe_code)]
@@ -61,6 +61,9 @@ fn _ecc(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(scale::py_mfpt, m)?)?;
     m.add_function(wrap_pyfunction!(scale::py_mfpt_estimate, m)?)?;
     m.add_function(wrap_pyfunction!(scale::py_markov_mfpt, m)?)?;
+    m.add_function(wrap_pyfunction!(scale::py_markov_plan, m)?)?;
+    m.add_function(wrap_pyfunction!(scale::py_markov_rows, m)?)?;
+    m.add_function(wrap_pyfunction!(scale::py_markov_estimate, m)?)?;
     m.add_function(wrap_pyfunction!(scale::py_design_map, m)?)?;
     m.add_class::<params::PyCompassParams>()?;
     m.add_class::<params::PyParamSpec>()?;

@@ -28,7 +28,7 @@ use ecc_sim::poincare::{GaitCriteria, PoincareConfig, Return, SectionPoint};
 use ecc_sim::scenario::Scenario;
 use ecc_sim::walker::WalkerModel;
 use numpy::ndarray::{Array1, Array2};
-use numpy::IntoPyArray;
+use numpy::{AllowTypeChange, IntoPyArray, PyArrayLike1};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -823,21 +823,7 @@ pub fn py_markov_mfpt<'py>(
     threads: Option<IntArg>,
 ) -> Result<Bound<'py, PyDict>> {
     let s = study_arg(scenario, "markov_mfpt")?;
-    let n = |v: &IntArg| v.to::<usize>("nodes");
-    let cfg = MarkovConfig {
-        sigma,
-        nodes: [n(&nodes.0)?, n(&nodes.1)?, n(&nodes.2)?, n(&nodes.3)?],
-        pilot: pilot.to_u32("pilot")?,
-        seed: seed.to::<u64>("seed")?,
-        ..MarkovConfig::default()
-    };
-    // The pilot's cap is not an argument here: a longer `pilot` raises it rather than being
-    // refused in the name of a setting the caller cannot see.
-    let cfg = MarkovConfig {
-        pilot_max: cfg.pilot_max.max(cfg.pilot),
-        ..cfg
-    };
-    cfg.validate().map_err(analysis_err)?;
+    let cfg = markov_config(sigma, &nodes, &pilot, &seed)?;
     let start_pt = start.map(|a| start_arg(&a)).transpose()?;
     let (res, err) = parallel(py, threads, |ctl| -> Result<markov::MarkovMfpt> {
         let x = match start_pt {
@@ -853,6 +839,11 @@ pub fn py_markov_mfpt<'py>(
         Ok(m) => m,
         Err(e) => return Err(err.map_or(e, Error::Py)),
     };
+    table_or_raise(py, markov_dict(py, sigma, &m)?, err)
+}
+
+/// The dict of `markov_mfpt` and `markov_estimate`.
+fn markov_dict<'py>(py: Python<'py>, sigma: f64, m: &markov::MarkovMfpt) -> Result<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("sigma", sigma)?;
     d.set_item("lambda2", m.lambda2)?;
@@ -867,7 +858,232 @@ pub fn py_markov_mfpt<'py>(
     d.set_item("pilot_falls", m.pilot_falls)?;
     d.set_item("iterations", m.iterations)?;
     d.set_item("complete", m.complete)?;
+    Ok(d)
+}
+
+/// The settings of `markov_mfpt`'s arguments, checked.
+fn markov_config(
+    sigma: f64,
+    nodes: &(IntArg, IntArg, IntArg, IntArg),
+    pilot: &IntArg,
+    seed: &IntArg,
+) -> Result<MarkovConfig> {
+    let n = |v: &IntArg| v.to::<usize>("nodes");
+    let cfg = MarkovConfig {
+        sigma,
+        nodes: [n(&nodes.0)?, n(&nodes.1)?, n(&nodes.2)?, n(&nodes.3)?],
+        pilot: pilot.to_u32("pilot")?,
+        seed: seed.to::<u64>("seed")?,
+        ..MarkovConfig::default()
+    };
+    // The pilot's cap is not an argument here: a longer `pilot` raises it rather than being
+    // refused in the name of a setting the caller cannot see.
+    let cfg = MarkovConfig {
+        pilot_max: cfg.pilot_max.max(cfg.pilot),
+        ..cfg
+    };
+    cfg.validate().map_err(analysis_err)?;
+    Ok(cfg)
+}
+
+/// The first part of `markov_mfpt`, for a cluster (`ecc.dask.markov_mfpt`): the pilot walk and
+/// the mesh around its cloud, as numbers that carry it exactly to other processes.
+///
+/// Returns a dict: `plan` (41,) (for `markov_rows` and `markov_estimate`, as it is), `start`
+/// (3,) (the section point the rows start from: `start`, or the cycle's first point),
+/// `sigma`, `nodes`, `states` (the chain has `states + 1` rows: the mesh nodes and the start),
+/// `pilot_steps`, `pilot_falls`, `complete` (false when stopped: no plan).
+#[pyfunction(name = "markov_plan")]
+#[pyo3(signature = (scenario, sigma, /, *, nodes = (IntArg::of(20), IntArg::of(16), IntArg::of(10), IntArg::of(4)), pilot = IntArg::of(4000), seed = IntArg::of(0), start = None, threads = None))]
+#[pyo3(
+    text_signature = "(scenario, sigma, /, *, nodes=(20, 16, 10, 4), pilot=4000, seed=0, start=None, threads=None)"
+)]
+#[allow(clippy::too_many_arguments)]
+pub fn py_markov_plan<'py>(
+    py: Python<'py>,
+    scenario: &Bound<'py, PyAny>,
+    sigma: f64,
+    nodes: (IntArg, IntArg, IntArg, IntArg),
+    pilot: IntArg,
+    seed: IntArg,
+    start: Option<ArrayIn<'py>>,
+    threads: Option<IntArg>,
+) -> Result<Bound<'py, PyDict>> {
+    let s = study_arg(scenario, "markov_plan")?;
+    let cfg = markov_config(sigma, &nodes, &pilot, &seed)?;
+    let start_pt = start.map(|a| start_arg(&a)).transpose()?;
+    let (res, err) = parallel(
+        py,
+        threads,
+        |ctl| -> Result<(SectionPoint, Option<markov::MarkovPlan>)> {
+            let x = match start_pt {
+                Some(p) => p,
+                None => cycle_points(&s, None, ctl)?[0],
+            };
+            on_study!(&s, |sc| {
+                let st = sc.model().state_from_section(&x);
+                markov::plan(sc, &st, &cfg, ctl)
+                    .map(|p| (x, p))
+                    .map_err(analysis_err)
+            })
+        },
+    )?;
+    let (x, plan) = match res {
+        Ok(v) => v,
+        Err(e) => return Err(err.map_or(e, Error::Py)),
+    };
+    let d = PyDict::new(py);
+    d.set_item(
+        "plan",
+        arr_f(
+            py,
+            plan.as_ref()
+                .map_or_else(Vec::new, markov::MarkovPlan::to_numbers),
+        ),
+    )?;
+    d.set_item("start", arr_f(py, vec![x[0], x[1], x[2]]))?;
+    d.set_item("sigma", sigma)?;
+    d.set_item("nodes", (cfg.nodes[0], cfg.nodes[1], cfg.nodes[2], cfg.nodes[3]))?;
+    d.set_item("states", plan.as_ref().map_or(0, markov::MarkovPlan::states))?;
+    d.set_item("pilot_steps", plan.as_ref().map_or(0, |p| p.pilot_steps))?;
+    d.set_item("pilot_falls", plan.as_ref().map_or(0, |p| p.pilot_falls))?;
+    d.set_item("complete", plan.is_some())?;
     table_or_raise(py, d, err)
+}
+
+fn plan_arg(a: &ArrayIn<'_>) -> Result<markov::MarkovPlan> {
+    let v = a.as_array();
+    if v.ndim() != 1 {
+        return Err(Error::Value(
+            "`plan` must be the 1-D array of markov_plan(...)[\"plan\"]".into(),
+        ));
+    }
+    let v: Vec<f64> = v.iter().copied().collect();
+    markov::MarkovPlan::from_numbers(&v).map_err(analysis_err)
+}
+
+/// Rows `rows=(start, stop)` of the chain of `plan` (`markov_plan`), default all
+/// `states + 1` of them, in parallel on the worker: row `i < states` is mesh node `i`'s, row
+/// `states` the start's own. Each row is the same whatever the range it is computed in.
+/// `start` is the plan's (`markov_plan(...)["start"]`).
+///
+/// Returns a dict: `rows` (the range), the rows in compressed form: `indptr` (m + 1,) int,
+/// `columns` (nnz,) int and `probabilities` (nnz,) (row `k`'s entries at
+/// `indptr[k]:indptr[k + 1]`), `outside` (m,) and `steps` (m,) int; `complete` (false when
+/// stopped: then nothing).
+#[pyfunction(name = "markov_rows")]
+#[pyo3(signature = (scenario, plan, start, /, *, rows = None, threads = None))]
+#[pyo3(text_signature = "(scenario, plan, start, /, *, rows=None, threads=None)")]
+pub fn py_markov_rows<'py>(
+    py: Python<'py>,
+    scenario: &Bound<'py, PyAny>,
+    plan: ArrayIn<'py>,
+    start: ArrayIn<'py>,
+    rows: Option<(IntArg, IntArg)>,
+    threads: Option<IntArg>,
+) -> Result<Bound<'py, PyDict>> {
+    let s = study_arg(scenario, "markov_rows")?;
+    let plan = plan_arg(&plan)?;
+    let x = start_arg(&start)?;
+    let range = range_arg("rows", rows, plan.states() + 1)?;
+    let cfg = MarkovConfig {
+        sigma: plan.sigma,
+        nodes: plan.nodes(),
+        ..MarkovConfig::default()
+    };
+    let r = range.clone();
+    let (res, err) = parallel(py, threads, |ctl| -> Result<Option<Vec<markov::Row>>> {
+        on_study!(&s, |sc| {
+            let st = sc.model().state_from_section(&x);
+            markov::chain_rows(sc, &st, &plan, &cfg, r, ctl).map_err(analysis_err)
+        })
+    })?;
+    let got = match res {
+        Ok(v) => v,
+        Err(e) => return Err(err.map_or(e, Error::Py)),
+    };
+    let all = got.unwrap_or_default();
+    let mut indptr = Vec::with_capacity(all.len() + 1);
+    indptr.push(0i64);
+    let nnz: usize = all.iter().map(|r| r.entries.len()).sum();
+    let (mut cols, mut probs) = (Vec::with_capacity(nnz), Vec::with_capacity(nnz));
+    for r in &all {
+        for &(c, p) in &r.entries {
+            cols.push(i64::from(c));
+            probs.push(p);
+        }
+        indptr.push(cols.len() as i64);
+    }
+    let d = PyDict::new(py);
+    d.set_item("rows", (range.start, range.end))?;
+    d.set_item("indptr", arr_i(py, indptr))?;
+    d.set_item("columns", arr_i(py, cols))?;
+    d.set_item("probabilities", arr_f(py, probs))?;
+    d.set_item("outside", arr_f(py, all.iter().map(|r| r.outside).collect()))?;
+    d.set_item("steps", arr_i(py, all.iter().map(|r| r.steps as i64).collect()))?;
+    d.set_item("complete", all.len() == range.len())?;
+    table_or_raise(py, d, err)
+}
+
+/// The last part of `markov_mfpt`: its estimates from the `plan` (`markov_plan`) and all the
+/// chain's rows in the compressed form of `markov_rows` (`states + 1` rows, in order). Serial;
+/// answers Ctrl-C every iteration. The same dict as `markov_mfpt`, bit for bit when the rows
+/// are the same.
+#[pyfunction(name = "markov_estimate")]
+#[pyo3(signature = (plan, indptr, columns, probabilities, outside, steps, /))]
+#[pyo3(text_signature = "(plan, indptr, columns, probabilities, outside, steps, /)")]
+pub fn py_markov_estimate<'py>(
+    py: Python<'py>,
+    plan: ArrayIn<'py>,
+    indptr: PyArrayLike1<'py, i64, AllowTypeChange>,
+    columns: PyArrayLike1<'py, i64, AllowTypeChange>,
+    probabilities: ArrayIn<'py>,
+    outside: ArrayIn<'py>,
+    steps: PyArrayLike1<'py, i64, AllowTypeChange>,
+) -> Result<Bound<'py, PyDict>> {
+    let plan = plan_arg(&plan)?;
+    let (indptr, columns, steps) = (indptr.as_array(), columns.as_array(), steps.as_array());
+    let probs: Vec<f64> = probabilities.as_array().iter().copied().collect();
+    let outside: Vec<f64> = outside.as_array().iter().copied().collect();
+    let m = outside.len();
+    let bad = |why: &str| Error::Value(format!("markov_estimate: {why}"));
+    if indptr.len() != m + 1 || steps.len() != m {
+        return Err(bad(
+            "`indptr` has one more entry than `outside` and `steps` have rows",
+        ));
+    }
+    if columns.len() != probs.len() || indptr[0] != 0 || indptr[m] != columns.len() as i64 {
+        return Err(bad(
+            "`indptr` runs from 0 to the number of `columns` and `probabilities`",
+        ));
+    }
+    let mut rows = Vec::with_capacity(m);
+    for k in 0..m {
+        let (a, b) = (indptr[k], indptr[k + 1]);
+        if a > b || steps[k] < 0 {
+            return Err(bad("`indptr` never decreases and `steps` are not negative"));
+        }
+        let (a, b) = (a as usize, b as usize);
+        let mut entries = Vec::with_capacity(b - a);
+        for j in a..b {
+            let c = u32::try_from(columns[j]).map_err(|_| bad("`columns` are row numbers of the mesh"))?;
+            entries.push((c, probs[j]));
+        }
+        rows.push(markov::Row {
+            entries,
+            outside: outside[k],
+            steps: steps[k] as u64,
+        });
+    }
+    let sigma = plan.sigma;
+    let (res, err) = parallel(py, None, |ctl| {
+        markov::estimate(&plan, rows, ctl).map_err(analysis_err)
+    })?;
+    let m = match res {
+        Ok(m) => m,
+        Err(e) => return Err(err.map_or(e, Error::Py)),
+    };
+    table_or_raise(py, markov_dict(py, sigma, &m)?, err)
 }
 
 /// The MFPT estimate from `falls` falls in `steps` steps tried (the censored geometric mean and

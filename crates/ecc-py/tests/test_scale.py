@@ -224,6 +224,38 @@ def test_dask_tables_equal_the_single_process_ones(client: Any) -> None:
     assert isinstance(f, pd.DataFrame) and len(f) == 120 and list(f.columns[:2]) == ["fate", "steps"]
 
 
+def test_dask_markov_chain_equals_the_single_process_one(client: Any) -> None:
+    import ecc.dask
+
+    nodes = (6, 4, 3, 2)
+    whole = ecc.markov_mfpt(GOSWAMI, 0.006, nodes=nodes, pilot=800, seed=2)
+    d = ecc.dask.markov_mfpt(client, GOSWAMI, 0.006, nodes=nodes, pilot=800, seed=2, chunk=40, threads=1)
+    assert d == whole and d["complete"] and d["states"] == 144
+    # The parts by hand: rows in any cut are the rows of the whole, the estimate the same.
+    plan = ecc.markov_plan(GOSWAMI, 0.006, nodes=nodes, pilot=800, seed=2)
+    assert plan["states"] == 144 and plan["plan"].shape == (41,) and plan["complete"]
+    a = ecc.markov_rows(GOSWAMI, plan["plan"], plan["start"], rows=(0, 100))
+    b = ecc.markov_rows(GOSWAMI, plan["plan"], plan["start"], rows=(100, 145), threads=1)
+    full = ecc.markov_rows(GOSWAMI, plan["plan"], plan["start"])
+    assert full["rows"] == (0, 145) and np.array_equal(np.concatenate([a["columns"], b["columns"]]), full["columns"])
+    assert np.array_equal(np.concatenate([a["probabilities"], b["probabilities"]]), full["probabilities"])
+    e = ecc.markov_estimate(plan["plan"], full["indptr"], full["columns"], full["probabilities"], full["outside"], full["steps"])
+    assert e == whole
+    # Bad parts are clear errors naming what is wrong, not a panic or a made-up estimate.
+    with pytest.raises(ValueError, match="plan"):
+        ecc.markov_rows(GOSWAMI, plan["plan"][:-1], plan["start"])
+    with pytest.raises(ValueError, match="rows"):
+        ecc.markov_rows(GOSWAMI, plan["plan"], plan["start"], rows=(100, 146))
+    with pytest.raises(ValueError, match="145 rows"):
+        ecc.markov_estimate(plan["plan"], a["indptr"], a["columns"], a["probabilities"], a["outside"], a["steps"])
+    cols = full["columns"].copy()
+    cols[0] = 10_000
+    with pytest.raises(ValueError, match="columns"):
+        ecc.markov_estimate(plan["plan"], full["indptr"], cols, full["probabilities"], full["outside"], full["steps"])
+    with pytest.raises(ValueError, match="indptr"):
+        ecc.markov_estimate(plan["plan"], full["indptr"][:-1], full["columns"], full["probabilities"], full["outside"], full["steps"])
+
+
 def test_a_worker_killed_mid_run_loses_and_duplicates_nothing(client: Any) -> None:
     import signal
     import threading

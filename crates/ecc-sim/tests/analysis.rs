@@ -297,6 +297,75 @@ fn the_markov_chain_is_built_from_the_walk_and_is_the_same_on_any_number_of_thre
     assert!(!stopped.complete && stopped.mfpt.is_nan());
 }
 
+/// The cluster path's pieces: the plan carried as numbers and back bit for bit, the rows built
+/// in any cut (here three uneven ranges, on different thread counts) are the rows of the whole,
+/// and their estimate is `markov_mfpt`'s; bad plans, ranges and rows are refused by name.
+#[test]
+fn the_markov_chain_built_in_pieces_is_the_chain_built_at_once() {
+    use ecc_sim::analysis::markov::{chain_rows, estimate, markov_mfpt, plan, MarkovConfig, MarkovPlan};
+    let s = goswami();
+    let (_, cycle) = cycle_of(&s);
+    let start = s.model.state_from_section(&cycle.points[0]);
+    let cfg = MarkovConfig {
+        sigma: 0.006,
+        nodes: [6, 4, 3, 2],
+        pilot: 800,
+        ..MarkovConfig::default()
+    };
+    let whole = on(2)
+        .install(|| markov_mfpt(&s, &start, &cfg, &Control::none()))
+        .unwrap();
+    let p = plan(&s, &start, &cfg, &Control::none()).unwrap().unwrap();
+    let numbers = p.to_numbers();
+    let back = MarkovPlan::from_numbers(&numbers).unwrap();
+    assert_eq!(back, p);
+    assert_eq!(
+        back.to_numbers().iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+        numbers.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+    );
+    let n = p.states() + 1;
+    assert_eq!(n, 145);
+    let mut rows = Vec::new();
+    for (k, r) in [0..7, 7..100, 100..n].into_iter().enumerate() {
+        let part = on(1 + k % 2)
+            .install(|| chain_rows(&s, &start, &back, &cfg, r.clone(), &Control::none()))
+            .unwrap()
+            .unwrap();
+        assert_eq!(part.len(), r.len());
+        rows.extend(part);
+    }
+    let all = chain_rows(&s, &start, &p, &cfg, 0..n, &Control::none())
+        .unwrap()
+        .unwrap();
+    assert_eq!(rows, all);
+    assert_eq!(estimate(&back, rows.clone(), &Control::none()).unwrap(), whole);
+    // Refused by name: numbers that are no plan, a range past the rows, rows that are not the
+    // chain's.
+    let mut bad = numbers.clone();
+    bad[3] = 1.5;
+    assert!(MarkovPlan::from_numbers(&bad)
+        .unwrap_err()
+        .to_string()
+        .contains("plan"));
+    assert!(MarkovPlan::from_numbers(&numbers[1..])
+        .unwrap_err()
+        .to_string()
+        .contains("41"));
+    let mut nan = numbers.clone();
+    nan[9] = f64::NAN;
+    assert!(MarkovPlan::from_numbers(&nan).is_err());
+    let e = chain_rows(&s, &start, &p, &cfg, 100..n + 1, &Control::none()).unwrap_err();
+    assert!(e.to_string().contains("rows"), "{e}");
+    let e = estimate(&p, rows[1..].to_vec(), &Control::none()).unwrap_err();
+    assert!(e.to_string().contains("145 rows"), "{e}");
+    let mut wrong = rows.clone();
+    wrong[3].entries.push((999, 0.1));
+    assert!(estimate(&p, wrong, &Control::none())
+        .unwrap_err()
+        .to_string()
+        .contains("columns"));
+}
+
 #[test]
 fn the_markov_chain_and_monte_carlo_agree_on_the_mfpt_on_rough_slopes() {
     use ecc_sim::analysis::markov::{markov_mfpt, MarkovConfig};

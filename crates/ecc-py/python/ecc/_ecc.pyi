@@ -28,7 +28,10 @@ __all__ = [
     "cycle",
     "design_map",
     "locate_doublings",
+    "markov_estimate",
     "markov_mfpt",
+    "markov_plan",
+    "markov_rows",
     "mfpt",
     "mfpt_estimate",
     "CompassModel",
@@ -1393,6 +1396,55 @@ def markov_mfpt(
     seed: int = 0,
     start: Optional[ArrayLike] = None,
     threads: Optional[int] = None,
+) -> _MarkovMfpt: ...
+class _MarkovPlan(TypedDict):
+    plan: NDArray[np.float64]
+    start: NDArray[np.float64]
+    sigma: float
+    nodes: tuple[int, int, int, int]
+    states: int
+    pilot_steps: int
+    pilot_falls: int
+    complete: bool
+
+def markov_plan(
+    scenario: _AnyScenario,
+    sigma: float,
+    /,
+    *,
+    nodes: tuple[int, int, int, int] = (20, 16, 10, 4),
+    pilot: int = 4000,
+    seed: int = 0,
+    start: Optional[ArrayLike] = None,
+    threads: Optional[int] = None,
+) -> _MarkovPlan: ...
+
+class _MarkovRows(TypedDict):
+    rows: tuple[int, int]
+    indptr: NDArray[np.int64]
+    columns: NDArray[np.int64]
+    probabilities: NDArray[np.float64]
+    outside: NDArray[np.float64]
+    steps: NDArray[np.int64]
+    complete: bool
+
+def markov_rows(
+    scenario: _AnyScenario,
+    plan: ArrayLike,
+    start: ArrayLike,
+    /,
+    *,
+    rows: Optional[tuple[int, int]] = None,
+    threads: Optional[int] = None,
+) -> _MarkovRows: ...
+def markov_estimate(
+    plan: ArrayLike,
+    indptr: ArrayLike,
+    columns: ArrayLike,
+    probabilities: ArrayLike,
+    outside: ArrayLike,
+    steps: ArrayLike,
+    /,
 ) -> _MarkovMfpt: ...
 def design_map(
     scenario: _AnyScenario,

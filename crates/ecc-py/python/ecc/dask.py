@@ -1,10 +1,10 @@
 """The analyses at scale on a Dask cluster (``dask.distributed``).
 
-The grid of a basin or a design map, the rollouts of a rough-terrain estimate, or the chunks
-of a bifurcation diagram are cut into tasks; each task calls the Rust core on a worker
-(``ecc.basin(..., cells=...)``, ``ecc.mfpt(..., rollouts_range=...)``, ``ecc.design_map(...,
-rows=...)``, ``ecc.bifurcation(..., walk=...)``, the GIL released, every core of the worker
-used), and the results stream back into one table as they finish. Every item's result depends on its index only (a rollout draws from its own random
+The grid of a basin or a design map, the rollouts of a rough-terrain estimate, the rows of
+the step-to-step Markov chain, or the chunks of a bifurcation diagram are cut into tasks; each
+task calls the Rust core on a worker (``ecc.basin(..., cells=...)``, ``ecc.mfpt(...,
+rollouts_range=...)``, ``ecc.markov_rows(..., rows=...)``, ``ecc.design_map(..., rows=...)``,
+``ecc.bifurcation(..., walk=...)``, the GIL released, every core of the worker used), and the results stream back into one table as they finish. Every item's result depends on its index only (a rollout draws from its own random
 stream), so the table is the same, bit for bit, as the single-process call, however the work
 is cut and wherever it runs; a task lost with a worker that died is run again by the scheduler
 and its chunk is written once, into its own place.
@@ -33,7 +33,7 @@ import ecc
 if TYPE_CHECKING:  # pragma: no cover
     from distributed import Client
 
-__all__ = ["basin", "bifurcation", "mfpt", "design_map", "frame"]
+__all__ = ["basin", "bifurcation", "mfpt", "markov_mfpt", "design_map", "frame"]
 
 _Scenario = Union[str, "os.PathLike[str]"]
 
@@ -234,6 +234,56 @@ def mfpt(
         "rollouts_range": (0, rollouts),
         "complete": bool(done.all()),
     }
+
+
+def _markov_plan_part(scenario: str, sigma: float, kw: dict[str, Any]) -> dict[str, Any]:
+    return dict(ecc.markov_plan(scenario, sigma, **kw))
+
+
+def _markov_rows_part(scenario: str, plan: np.ndarray, start: np.ndarray, rows: tuple[int, int], threads: Optional[int]) -> dict[str, Any]:
+    return dict(ecc.markov_rows(scenario, plan, start, rows=rows, threads=threads))
+
+
+def markov_mfpt(
+    client: "Client",
+    scenario: _Scenario,
+    sigma: float,
+    *,
+    nodes: tuple[int, int, int, int] = (20, 16, 10, 4),
+    pilot: int = 4000,
+    seed: int = 0,
+    start: Optional[ArrayLike] = None,
+    chunk: int = 512,
+    threads: Optional[int] = None,
+) -> dict[str, Any]:
+    """``ecc.markov_mfpt`` on the cluster: the pilot walk and the mesh as one task
+    (``ecc.markov_plan``), the chain's rows in chunks of ``chunk`` mesh nodes
+    (``ecc.markov_rows``), and the estimate from all of them here (``ecc.markov_estimate``,
+    serial: a power iteration over the rows). The same dict as ``ecc.markov_mfpt(scenario,
+    sigma, ...)``, bit for bit: each row depends on the plan and its node only."""
+    name = _name(scenario)
+    kw: dict[str, Any] = dict(nodes=nodes, pilot=pilot, seed=seed, threads=threads)
+    if start is not None:
+        kw["start"] = np.asarray(start, dtype=np.float64)
+    plan = client.submit(_markov_plan_part, name, float(sigma), kw, pure=False).result()
+    n = int(plan["states"]) + 1
+    futures = [
+        client.submit(_markov_rows_part, name, plan["plan"], plan["start"], r, threads, pure=False)
+        for r in _ranges(n, chunk)
+    ]
+    parts = _gather(client, futures)
+    counts = [np.diff(p["indptr"]) for p in parts]
+    indptr = np.concatenate([[0], np.cumsum(np.concatenate(counts))]).astype(np.int64)
+    return dict(
+        ecc.markov_estimate(
+            plan["plan"],
+            indptr,
+            np.concatenate([p["columns"] for p in parts]),
+            np.concatenate([p["probabilities"] for p in parts]),
+            np.concatenate([p["outside"] for p in parts]),
+            np.concatenate([p["steps"] for p in parts]),
+        )
+    )
 
 
 def _design_part(scenario: str, x_param: str, xs: np.ndarray, y_param: str, ys: np.ndarray, rows: tuple[int, int], kw: dict[str, Any]) -> dict[str, Any]:

@@ -255,7 +255,7 @@ fn check_mesh(cfg: &MarkovConfig) -> Result<(), AnalysisError> {
 }
 
 /// The principal axes of a cloud: `u = axes^T ((y - mean) / scale)`.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct Frame {
     mean: ChainPoint,
     scale: ChainPoint,
@@ -297,7 +297,7 @@ impl Frame {
 }
 
 /// The mesh (a regular grid in the frame's coordinates) and its interpolation.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct Mesh {
     frame: Frame,
     n: [usize; 4],
@@ -426,12 +426,16 @@ fn normal_rule(a: f64, b: f64, gl: &(Vec<f64>, Vec<f64>), out: &mut Vec<(f64, f6
 /// to keep the lanes full while the nodes' steps end at different times.
 const BLOCK: usize = 16;
 
-/// One node's row of `Q`: (column, probability), the probability of landing outside the box,
-/// and the steps walked.
-struct Row {
-    entries: Vec<(u32, f64)>,
-    outside: f64,
-    steps: u64,
+/// One state's row of the chain ([`chain_rows`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    /// `(column, probability)` of `Q`, columns increasing: where the state's next step lands
+    /// (spread over the mesh nodes), not where it falls.
+    pub entries: Vec<(u32, f64)>,
+    /// The probability of landing outside the mesh's box (clamped onto it).
+    pub outside: f64,
+    /// Steps walked for the row.
+    pub steps: u64,
 }
 
 /// The chain point of the post-impact state `x` on the slope `phi` it was struck on.
@@ -722,24 +726,115 @@ fn pilot<S: Study>(
     Some((cloud, falls))
 }
 
-/// The chain's estimates of the MFPT of scenario `s` (slope `phi_0` its own) at `cfg.sigma`,
-/// from the post-impact state `start` (the gait's cycle), in parallel over the mesh nodes.
-///
-/// # Errors
-/// [`AnalysisError`] for invalid settings, a scenario without a slope, or a pilot walk that
-/// never leaves its start (every step falls).
-pub fn markov_mfpt<S: Study>(
-    s: &S,
-    start: &<S::Model as WalkerModel>::State,
-    cfg: &MarkovConfig,
-    ctl: &Control,
-) -> Result<MarkovMfpt, AnalysisError> {
-    check(cfg)?;
-    let phi0 = s
-        .param("phi")
-        .ok_or_else(|| invalid("scenario", "the walker has no slope `phi`"))?;
-    step_config(s.sim()).validate()?;
-    let incomplete = |steps: u64, pilot_steps: u64, pilot_falls: u32| MarkovMfpt {
+/// What a chain is built on: the mesh that the pilot walk placed, the slope and its spread,
+/// and the pilot's steps and falls ([`plan`]). It travels between processes as numbers
+/// ([`Self::to_numbers`], [`Self::from_numbers`]), exactly: the cluster path builds the rows of
+/// one plan on many workers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MarkovPlan {
+    mesh: Mesh,
+    /// The scenario's own slope, rad (the mean of every step's slope).
+    pub phi0: f64,
+    /// The slope's standard deviation, rad.
+    pub sigma: f64,
+    /// Steps of the pilot walk.
+    pub pilot_steps: u64,
+    /// Its falls (see [`MarkovMfpt::pilot_falls`]).
+    pub pilot_falls: u32,
+}
+
+/// The length of [`MarkovPlan::to_numbers`]: a version, the slope and its spread, the nodes
+/// per axis, the frame's mean, scale and axes, the mesh's corner and spacing, the pilot's
+/// steps and falls.
+const PLAN_NUMBERS: usize = 1 + 2 + 4 + 4 + 4 + 16 + 4 + 4 + 2;
+
+impl MarkovPlan {
+    /// States of the chain (mesh nodes); its rows are these and, last, the start's own.
+    #[must_use]
+    pub fn states(&self) -> usize {
+        self.mesh.len()
+    }
+
+    /// Nodes per axis of the mesh.
+    #[must_use]
+    pub fn nodes(&self) -> [usize; 4] {
+        self.mesh.n
+    }
+
+    /// The plan as `PLAN_NUMBERS` (41) numbers, exact: [`Self::from_numbers`] gives it back
+    /// bit for bit.
+    #[must_use]
+    pub fn to_numbers(&self) -> Vec<f64> {
+        let m = &self.mesh;
+        let mut v = Vec::with_capacity(PLAN_NUMBERS);
+        v.extend([1.0, self.phi0, self.sigma]);
+        v.extend(m.n.map(|n| n as f64));
+        v.extend(m.frame.mean.iter());
+        v.extend(m.frame.scale.iter());
+        v.extend(m.frame.axes.iter());
+        v.extend(m.lo);
+        v.extend(m.step);
+        v.extend([self.pilot_steps as f64, f64::from(self.pilot_falls)]);
+        v
+    }
+
+    /// The plan of [`Self::to_numbers`].
+    ///
+    /// # Errors
+    /// [`AnalysisError::Invalid`] (`plan`) for numbers that are no plan: another length or
+    /// version, a non-finite number, a mesh outside [`MarkovConfig::nodes`]' bounds, a
+    /// non-positive spread, scale or spacing.
+    pub fn from_numbers(v: &[f64]) -> Result<Self, AnalysisError> {
+        let bad = |why: &str| invalid("plan", format!("not a plan of the chain: {why}"));
+        if v.len() != PLAN_NUMBERS {
+            return Err(bad(&format!("{} numbers, not {PLAN_NUMBERS}", v.len())));
+        }
+        if v[0] != 1.0 {
+            return Err(bad(&format!("version {}, not 1", v[0])));
+        }
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(bad("a number is not finite"));
+        }
+        let count = |x: f64, max: f64| (x >= 0.0 && x <= max && x.fract() == 0.0).then_some(x as usize);
+        let mut n = [0usize; 4];
+        for d in 0..4 {
+            n[d] = count(v[3 + d], 64.0)
+                .filter(|&k| k >= 2)
+                .ok_or_else(|| bad("2 to 64 nodes per axis"))?;
+        }
+        if n.iter().product::<usize>() > 50_000 {
+            return Err(bad("at most 50 000 nodes"));
+        }
+        let four = |at: usize| ChainPoint::from_column_slice(&v[at..at + 4]);
+        let (mean, scale) = (four(7), four(11));
+        let axes = Matrix4::from_column_slice(&v[15..31]);
+        let lo = [v[31], v[32], v[33], v[34]];
+        let step = [v[35], v[36], v[37], v[38]];
+        // All finite (checked above), so `<=` catches every bad one.
+        if v[2] <= 0.0 || scale.iter().chain(&step).any(|x| *x <= 0.0) {
+            return Err(bad("sigma, the scale and the spacing must be positive"));
+        }
+        let pilot_steps = count(v[39], 2f64.powi(53)).ok_or_else(|| bad("pilot steps"))? as u64;
+        let pilot_falls = u32::try_from(count(v[40], f64::from(u32::MAX)).ok_or_else(|| bad("pilot falls"))?)
+            .map_err(|_| bad("pilot falls"))?;
+        Ok(Self {
+            mesh: Mesh {
+                frame: Frame { mean, scale, axes },
+                n,
+                lo,
+                step,
+            },
+            phi0: v[1],
+            sigma: v[2],
+            pilot_steps,
+            pilot_falls,
+        })
+    }
+}
+
+/// The estimates of a chain whose rows were not all computed (a stop): NaN.
+fn incomplete(steps: u64, pilot_steps: u64, pilot_falls: u32) -> MarkovMfpt {
+    MarkovMfpt {
         lambda2: f64::NAN,
         mfpt: f64::NAN,
         mfpt_start: f64::NAN,
@@ -752,9 +847,35 @@ pub fn markov_mfpt<S: Study>(
         pilot_falls,
         iterations: 0,
         complete: false,
-    };
+    }
+}
+
+/// The slope of scenario `s`, and the settings checked.
+fn slope_of<S: Study>(s: &S, cfg: &MarkovConfig) -> Result<f64, AnalysisError> {
+    check(cfg)?;
+    let phi0 = s
+        .param("phi")
+        .ok_or_else(|| invalid("scenario", "the walker has no slope `phi`"))?;
+    step_config(s.sim()).validate()?;
+    Ok(phi0)
+}
+
+/// The plan of the chain of scenario `s` (slope `phi_0` its own) at `cfg.sigma` from the
+/// post-impact state `start`: the pilot walk and the mesh around its cloud. `None` when
+/// stopped.
+///
+/// # Errors
+/// [`AnalysisError`] for invalid settings, a scenario without a slope, or a pilot walk that
+/// never leaves its start (every step falls).
+pub fn plan<S: Study>(
+    s: &S,
+    start: &<S::Model as WalkerModel>::State,
+    cfg: &MarkovConfig,
+    ctl: &Control,
+) -> Result<Option<MarkovPlan>, AnalysisError> {
+    let phi0 = slope_of(s, cfg)?;
     let Some((mut cloud, pilot_falls)) = pilot(s, start, phi0, cfg, ctl) else {
-        return Ok(incomplete(0, 0, 0));
+        return Ok(None);
     };
     let pilot_steps = cloud.len() as u64 + u64::from(pilot_falls);
     if cloud.len() < 16 {
@@ -768,12 +889,50 @@ pub fn markov_mfpt<S: Study>(
         ));
     }
     cloud.push(landing::<S>(start, phi0));
-    let mesh = Mesh::around(&cloud, cfg)?;
+    Ok(Some(MarkovPlan {
+        mesh: Mesh::around(&cloud, cfg)?,
+        phi0,
+        sigma: cfg.sigma,
+        pilot_steps,
+        pilot_falls,
+    }))
+}
+
+/// Rows `range` of the chain of `plan` (row `i < plan.states()` is mesh node `i`'s, row
+/// `plan.states()` the start's own: its exact transitions), in parallel over blocks of nodes;
+/// each row is the same whatever the range it was computed in. The walk's settings (`z_max`,
+/// `scan`, `z_tol`, `per_unit`) are `cfg`'s, the slope, its spread and the mesh the plan's.
+/// `None` when stopped.
+///
+/// # Errors
+/// [`AnalysisError`] for invalid settings, a range past the rows, or rows that would pass
+/// [`MAX_TRANSITIONS`] (naming `nodes`).
+pub fn chain_rows<S: Study>(
+    s: &S,
+    start: &<S::Model as WalkerModel>::State,
+    plan: &MarkovPlan,
+    cfg: &MarkovConfig,
+    range: core::ops::Range<usize>,
+    ctl: &Control,
+) -> Result<Option<Vec<Row>>, AnalysisError> {
+    let cfg = MarkovConfig {
+        sigma: plan.sigma,
+        ..*cfg
+    };
+    slope_of(s, &cfg)?;
+    let n = plan.states();
+    if range.start > range.end || range.end > n + 1 {
+        return Err(invalid(
+            "rows",
+            format!("a range of the chain's {} rows, not {range:?}", n + 1),
+        ));
+    }
+    let (phi0, mesh) = (plan.phi0, &plan.mesh);
     let gl = gauss_legendre(cfg.per_unit);
-    let n = mesh.len();
     // The nodes' states (None for a slope the model refuses: nothing to walk from, it falls),
     // and last the start's own (its exact transitions, not its mesh interpolation).
-    let states: Vec<Option<<S::Model as WalkerModel>::State>> = (0..=n)
+    let states: Vec<Option<<S::Model as WalkerModel>::State>> = range
+        .clone()
         .map(|i| {
             if i == n {
                 return Some(*start);
@@ -793,7 +952,7 @@ pub fn markov_mfpt<S: Study>(
             if (ctl.stop)() || too_big.load(Ordering::Relaxed) {
                 return None;
             }
-            let r = transitions(s, block, phi0, cfg, &mesh, &gl, ctl);
+            let r = transitions(s, block, phi0, &cfg, mesh, &gl, ctl);
             if let Some(rows) = &r {
                 let e: usize = rows.iter().map(|r| r.entries.len()).sum();
                 if entries.fetch_add(e, Ordering::Relaxed) + e > MAX_TRANSITIONS {
@@ -815,9 +974,47 @@ pub fn markov_mfpt<S: Study>(
         ));
     }
     if rows.iter().any(Option::is_none) {
-        return Ok(incomplete(pilot_steps, pilot_steps, pilot_falls));
+        return Ok(None);
     }
-    let rows: Vec<Row> = rows.into_iter().flatten().flatten().collect();
+    Ok(Some(rows.into_iter().flatten().flatten().collect()))
+}
+
+/// The chain's estimates from all of its rows (`plan.states() + 1` of them, [`chain_rows`]):
+/// the power iteration for `lambda2` and the start's MFPT. Serial; it answers `ctl`'s stop
+/// every iteration (then the estimates are NaN, `complete` false).
+///
+/// # Errors
+/// [`AnalysisError::Invalid`] (`rows`) for another number of rows, a column past the mesh or a
+/// non-finite probability, and past [`MAX_TRANSITIONS`].
+pub fn estimate(plan: &MarkovPlan, rows: Vec<Row>, ctl: &Control) -> Result<MarkovMfpt, AnalysisError> {
+    let n = plan.states();
+    let (pilot_steps, pilot_falls) = (plan.pilot_steps, plan.pilot_falls);
+    if rows.len() != n + 1 {
+        return Err(invalid(
+            "rows",
+            format!(
+                "the chain's {} rows (its {n} states and the start), not {}",
+                n + 1,
+                rows.len()
+            ),
+        ));
+    }
+    let entries: usize = rows.iter().map(|r| r.entries.len()).sum();
+    if entries > MAX_TRANSITIONS {
+        return Err(invalid(
+            "nodes",
+            format!("a chain of at most {MAX_TRANSITIONS} transitions, not {entries}: fewer nodes"),
+        ));
+    }
+    if rows
+        .iter()
+        .any(|r| !r.outside.is_finite() || r.entries.iter().any(|&(c, p)| c as usize >= n || !p.is_finite()))
+    {
+        return Err(invalid(
+            "rows",
+            format!("columns below {n} and finite probabilities"),
+        ));
+    }
     let steps = pilot_steps + rows.iter().map(|r| r.steps).sum::<u64>();
     let mut rows = rows;
     let start_row = rows.pop().expect("the start's row");
@@ -945,6 +1142,28 @@ pub fn markov_mfpt<S: Study>(
         iterations,
         complete: true,
     })
+}
+
+/// The chain's estimates of the MFPT of scenario `s` (slope `phi_0` its own) at `cfg.sigma`,
+/// from the post-impact state `start` (the gait's cycle), in parallel over the mesh nodes:
+/// [`plan`], [`chain_rows`] of every row, [`estimate`].
+///
+/// # Errors
+/// [`AnalysisError`] for invalid settings, a scenario without a slope, or a pilot walk that
+/// never leaves its start (every step falls).
+pub fn markov_mfpt<S: Study>(
+    s: &S,
+    start: &<S::Model as WalkerModel>::State,
+    cfg: &MarkovConfig,
+    ctl: &Control,
+) -> Result<MarkovMfpt, AnalysisError> {
+    let Some(plan) = plan(s, start, cfg, ctl)? else {
+        return Ok(incomplete(0, 0, 0));
+    };
+    let Some(rows) = chain_rows(s, start, &plan, cfg, 0..plan.states() + 1, ctl)? else {
+        return Ok(incomplete(plan.pilot_steps, plan.pilot_steps, plan.pilot_falls));
+    };
+    estimate(&plan, rows, ctl)
 }
 
 #[cfg(test)]

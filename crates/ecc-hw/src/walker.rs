@@ -61,8 +61,11 @@ pub struct SafetyLimits {
     #[doc(hidden)]
     pub removed_watchdog_ticks: Option<u32>,
     /// Plausibility: the fastest a joint can turn, rad/s. A fresh reading further than
-    /// `v_max · Δt + jump_tolerance` from the previous one (`Δt` between their sample times) is
-    /// an encoder jump, not motion.
+    /// `v_max · Δt + jump_tolerance` from the previous one is an encoder jump, not motion. `Δt`
+    /// is the widest interval the two readings can span: from the previous reading's sample
+    /// time to the tick that read this one. A reply describes the machine when its command
+    /// reached the motor, which after a stall of the host's serial path can be well after the
+    /// command left (its stamp), but never after the tick that read it.
     pub v_max: f64,
     /// Slack of the jump check, rad (quantisation, a late reply arriving out of order).
     pub jump_tolerance: f64,
@@ -842,7 +845,7 @@ impl Walker {
                 if first {
                     self.anchor[i] = q;
                 } else {
-                    fault = fault.or(self.plausibility(i, q, t_sample));
+                    fault = fault.or(self.plausibility(i, q));
                 }
                 self.seen[i] = true;
                 self.q[i] = q;
@@ -874,11 +877,16 @@ impl Walker {
         fault
     }
 
-    /// The encoder plausibility checks of a fresh reading `q` of joint `i` (`SafetyLimits`).
-    fn plausibility(&mut self, i: usize, q: f64, t_sample: f64) -> Option<Fault> {
+    /// The encoder plausibility checks of a fresh reading `q` of joint `i` (`SafetyLimits`),
+    /// read at this tick (`self.t`).
+    fn plausibility(&mut self, i: usize, q: f64) -> Option<Fault> {
         let s = &self.cfg.safety;
         let delta = q - self.q[i];
-        let span = (t_sample - self.t_sample[i]).max(0.0);
+        // Up to the reading tick, not the reply's stamp (`SafetyLimits::v_max`): the main job
+        // on a host whose serial path stalled for 13 ms once stopped here on a swing foot
+        // turning at 15 rad/s, its reply 0.185 rad on from the last one and stamped 3 ms after
+        // it, read 16 ms after it.
+        let span = (self.t - self.t_sample[i]).max(0.0);
         if delta.abs() > s.v_max * span + s.jump_tolerance {
             return Some(Fault::EncoderJump { joint: i, delta });
         }

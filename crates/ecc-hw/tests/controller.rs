@@ -12,9 +12,6 @@ use ecc_hw::app::{execute, AppConfig};
 use ecc_hw::runner::StopReason;
 use support::python_on_log;
 
-/// The walking tests run one at a time: each is a real-time loop plus a real-time plant.
-static REAL_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
 /// Runs `cfg` (10 s on the in-process virtual robot), prints the summary and checks what every
 /// walk must show: the duration reached, ≥ 10 steps counted alike by the controller (from the
 /// encoders) and by the robot, the motors disabled at the end, a forward speed, and the stance
@@ -60,7 +57,7 @@ fn walk_and_check(cfg: &AppConfig) -> ecc_hw::app::Outcome {
 
 #[test]
 fn walks_the_virtual_robot_ten_steps_with_ten_percent_mismatch() {
-    let _one_at_a_time = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one_at_a_time = support::realtime_slot();
     let dir = std::env::temp_dir().join(format!("ecc-controller-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let log = dir.join("walk.mcap");
@@ -172,7 +169,7 @@ print(json.dumps({"counts": counts, "report": report, "truth": len(truth), "expe
 /// it flat.
 #[test]
 fn a_rolling_foot_is_in_the_log() {
-    let _one_at_a_time = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one_at_a_time = support::realtime_slot();
     let dir = std::env::temp_dir().join(format!("ecc-controller-roll-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let log = dir.join("roll.mcap");
@@ -236,7 +233,7 @@ print(json.dumps({"rolled": len(rolled), "turned": turned}))
 /// current, velocity and position every tick), the same walker and the same gains.
 #[test]
 fn walks_the_virtual_robot_over_dynamixel() {
-    let _one_at_a_time = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one_at_a_time = support::realtime_slot();
     let mut cfg: AppConfig = toml::from_str("duration = 10.0\n[virtual_robot]\nbus = \"dynamixel\"").unwrap();
     cfg.no_log = true;
     walk_and_check(&cfg);
@@ -270,7 +267,7 @@ fn fifo_permitted(prio: i32) -> Result<(), String> {
 /// real-time) and is skipped, saying why.
 #[test]
 fn walks_ten_seconds_beside_a_cpu_hog_on_every_core() {
-    let _one_at_a_time = REAL_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one_at_a_time = support::realtime_slot();
     let robot_prio = ecc_hw::virtual_robot::VirtualRobotConfig::default().fifo_priority;
     if let Err(why) = fifo_permitted(robot_prio) {
         eprintln!("SKIPPED walks_ten_seconds_beside_a_cpu_hog_on_every_core: real-time scheduling is not granted here ({why})");

@@ -84,6 +84,7 @@ impl Bus {
 
 /// Walks for `duration` s over `bus` with `faults` as the body of `[virtual_robot.faults]`.
 fn walk(bus: Bus, faults: &str, duration: f64, log: Option<&std::path::Path>) -> Run {
+    let _one_at_a_time = support::realtime_slot();
     // Sub-tables of the fault section need its full path.
     let body: String = faults
         .lines()

@@ -139,6 +139,7 @@ fn assert_safe_stop(r: &FakeRobot) {
 
 #[test]
 fn walks_and_logs_in_real_time() {
+    let _one_at_a_time = support::realtime_slot();
     let (mut r, mut w) = robot(Script::Healthy);
     let dir = std::env::temp_dir().join(format!("ecc-runner-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -223,6 +224,7 @@ print(json.dumps({"counts": counts, "report": report, "channels": channels}))
 
 #[test]
 fn a_silent_motor_trips_the_watchdog() {
+    let _one_at_a_time = support::realtime_slot();
     let (mut r, mut w) = robot(Script::SilentHip(300));
     let rep = run(&mut r, &mut w, &opts(2.0), &AtomicBool::new(false), &mut |_| {});
     // 25 ms of silence at 1 ms: the 26th silent tick stops (SafetyLimits::watchdog_ms).
@@ -255,6 +257,7 @@ fn a_silent_motor_trips_the_watchdog() {
 
 #[test]
 fn a_nan_reading_stops_with_zero_torque() {
+    let _one_at_a_time = support::realtime_slot();
     let (mut r, mut w) = robot(Script::NanAnkle(200));
     let rep = run(&mut r, &mut w, &opts(2.0), &AtomicBool::new(false), &mut |_| {});
     assert_eq!(rep.stop, StopReason::Fault(Fault::NonFinite { joint: 1 }));
@@ -266,6 +269,7 @@ fn a_nan_reading_stops_with_zero_torque() {
 
 #[test]
 fn a_motor_fault_stops() {
+    let _one_at_a_time = support::realtime_slot();
     let (mut r, mut w) = robot(Script::MotorFault(150));
     let rep = run(&mut r, &mut w, &opts(2.0), &AtomicBool::new(false), &mut |_| {});
     assert_eq!(rep.stop, StopReason::Fault(Fault::Motor { joint: 2, code: 7 }));
@@ -274,6 +278,7 @@ fn a_motor_fault_stops() {
 
 #[test]
 fn a_disconnect_stops_at_once() {
+    let _one_at_a_time = support::realtime_slot();
     let (mut r, mut w) = robot(Script::Disconnect(100));
     let rep = run(&mut r, &mut w, &opts(2.0), &AtomicBool::new(false), &mut |_| {});
     assert!(
@@ -293,6 +298,7 @@ fn a_disconnect_stops_at_once() {
 
 #[test]
 fn enable_failure_never_runs_the_loop() {
+    let _one_at_a_time = support::realtime_slot();
     let (mut r, mut w) = robot(Script::EnableFails);
     let rep = run(&mut r, &mut w, &opts(2.0), &AtomicBool::new(false), &mut |_| {});
     assert!(matches!(rep.stop, StopReason::EnableFailed(_)));
@@ -303,6 +309,7 @@ fn enable_failure_never_runs_the_loop() {
 
 #[test]
 fn a_stop_request_ends_the_run_safely() {
+    let _one_at_a_time = support::realtime_slot();
     let (mut r, mut w) = robot(Script::Healthy);
     let rep = run(&mut r, &mut w, &opts(5.0), &AtomicBool::new(true), &mut |_| {});
     assert_eq!(rep.stop, StopReason::Interrupted);

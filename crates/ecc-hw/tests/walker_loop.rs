@@ -409,3 +409,41 @@ fn measure_a_stall_across_heel_strike() {
         }
     }
 }
+
+/// The encoder-jump check spans the widest interval two readings can describe: from the last
+/// reading's stamp to the tick that read the new one. The main job once stopped on a host
+/// whose serial path stalled: after a 13 ms period the swing ankle's reply was 0.185 rad on
+/// from the last one (the foot turning at 15 rad/s), stamped 3 ms after it (its command had
+/// left 13 ms before) but read 16 ms after it — motion, not a jump. The same step read 1 ms
+/// after the last reading is a jump, and is still caught.
+#[test]
+fn a_reply_newer_than_its_stamp_is_motion_and_a_jump_is_still_caught() {
+    use ecc_hw::walker::Fault;
+    let cfg = WalkerConfig::default();
+    let x0 = CompassState::new(cfg.theta0, cfg.dtheta0);
+    let m = Machine::new(mismatched(0.0), x0);
+    let mut r = m.readings();
+    let tick = |w: &mut Walker, r: &[ecc_hw::motor::JointReading; 3], fresh: u32, dt: f64, age: f64| {
+        w.set_loop_timing(1e-3, dt);
+        w.tick(r, Fresh(fresh), dt, age).fault
+    };
+    let mut w = Walker::new(WalkerConfig::default()).unwrap();
+    for _ in 0..5 {
+        assert!(tick(&mut w, &r, 0b111, 1e-3, 1e-3).is_none());
+    }
+    // The swing ankle (B, with A standing) unanswered for 2 ms, then a 13 ms period whose
+    // reply answers the command written 13 ms ago, and shows the foot 0.185 rad on.
+    assert!(tick(&mut w, &r, 0b011, 2e-3, 1e-3).is_none());
+    r[2].position += 0.185;
+    let f = tick(&mut w, &r, 0b111, 13e-3, 13e-3);
+    assert!(f.is_none(), "a reply read 16 ms after the last one: {f:?}");
+    for _ in 0..3 {
+        assert!(tick(&mut w, &r, 0b111, 1e-3, 1e-3).is_none());
+    }
+    // 0.185 rad between two replies 1 ms apart: faster than any joint turns (30 rad/s).
+    r[2].position += 0.185;
+    match tick(&mut w, &r, 0b111, 1e-3, 1e-3) {
+        Some(Fault::EncoderJump { joint: 2, delta }) => assert!((delta - 0.185).abs() < 1e-9),
+        other => panic!("expected the ankle_b jump, got {other:?}"),
+    }
+}

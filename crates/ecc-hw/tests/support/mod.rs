@@ -136,3 +136,16 @@ pub fn python_on_log(script: &str, path: &std::path::Path) -> Vec<u8> {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     out.stdout
 }
+
+/// Holds the real-time slot of this test binary: its real-time walks run one at a time. Each
+/// brings up a 1 kHz loop (SCHED_FIFO 80) and, most of them, a virtual robot whose threads run
+/// before any loop (SCHED_FIFO 90). Two such walks side by side on a 2-core host delay each
+/// other's deadlines, and when the hypervisor takes a core away (steal of 9 % was measured
+/// here during the fault soaks) all of their threads crowd onto the other one: the Dynamixel
+/// soak then lost its swing foot, where it walks its minute alone. A test that loads the host
+/// on purpose (CPU hogs) does so inside its slot.
+pub fn realtime_slot() -> std::sync::MutexGuard<'static, ()> {
+    static SLOT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    // A test that failed while holding it says nothing about the next one.
+    SLOT.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}

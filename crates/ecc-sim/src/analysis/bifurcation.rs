@@ -1696,8 +1696,7 @@ mod tests {
     #[test]
     fn heads_walked_alone_shorten_the_schedule() {
         let l = Chunking::Shrinking.lengths(400);
-        // Taken as they come, and half a unit alone: the unit-cost model's numbers, the tail's
-        // walker alone aside.
+        // Before: every value a unit, the chunks taken as they come (`makespan`).
         assert_eq!(makespan(&l, 4), 102);
         assert_eq!(makespan(&l, 8), 55);
         let got: Vec<_> = (1..=2).map(|t| schedule(&l, t, 4, true)).collect();

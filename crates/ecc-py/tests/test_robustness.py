@@ -47,6 +47,10 @@ CHILD = textwrap.dedent(
         "bifurcation": lambda: ecc.bifurcation(g, "phi", np.linspace(0.04, 0.09, 4000)),
         "mfpt": lambda: ecc.mfpt(g, [0.0, 0.001], rollouts=100000, cap=10000),
         "markov_mfpt": lambda: ecc.markov_mfpt(g, 0.004, nodes=(36, 24, 14, 4)),
+        # The plan takes a fraction of a second, the rows (48 384 of them) tens of seconds.
+        "markov_rows": lambda: (lambda p: ecc.markov_rows(g, p["plan"], p["start"]))(
+            ecc.markov_plan(g, 0.004, nodes=(36, 24, 14, 4))
+        ),
         "design_map": lambda: ecc.design_map("fig7", "lambda", np.linspace(0.2, 0.5, 100), "mu", np.linspace(5, 15, 100)),
         "simulate": lambda: ecc.simulate("fig7", duration=1e5, record_every=0),
         "simulate_recorded": lambda: ecc.simulate("fig7", duration=2e4),
@@ -70,7 +74,7 @@ CHILD = textwrap.dedent(
 )
 
 
-SCALE = ["basin", "bifurcation", "mfpt", "markov_mfpt", "design_map"]
+SCALE = ["basin", "bifurcation", "mfpt", "markov_mfpt", "markov_rows", "design_map"]
 
 
 @pytest.mark.parametrize("call", ["simulate", "simulate_recorded", "fixed_point", "sweep", "simulate_to_file", *SCALE])

@@ -4,10 +4,12 @@ The grid of a basin or a design map, the rollouts of a rough-terrain estimate, t
 the step-to-step Markov chain, or the chunks of a bifurcation diagram are cut into tasks; each
 task calls the Rust core on a worker (``ecc.basin(..., cells=...)``, ``ecc.mfpt(...,
 rollouts_range=...)``, ``ecc.markov_rows(..., rows=...)``, ``ecc.design_map(..., rows=...)``,
-``ecc.bifurcation(..., walk=...)``, the GIL released, every core of the worker used), and the results stream back into one table as they finish. Every item's result depends on its index only (a rollout draws from its own random
-stream), so the table is the same, bit for bit, as the single-process call, however the work
-is cut and wherever it runs; a task lost with a worker that died is run again by the scheduler
-and its chunk is written once, into its own place.
+``ecc.bifurcation(..., walk=...)``, the GIL released, every core of the worker used), and the
+results stream back into one table as they finish. Every item's result depends on its index
+only (a rollout draws from its own random stream), so the table is the same, bit for bit, as
+the single-process call, however the work is cut and wherever it runs; a task lost with a
+worker that died is run again by the scheduler and its chunk is written once, into its own
+place.
 
 >>> from distributed import Client, LocalCluster            # doctest: +SKIP
 >>> client = Client(LocalCluster(n_workers=4))              # or Client("tcp://scheduler:8786")
@@ -266,6 +268,8 @@ def markov_mfpt(
     if start is not None:
         kw["start"] = np.asarray(start, dtype=np.float64)
     plan = client.submit(_markov_plan_part, name, float(sigma), kw, pure=False).result()
+    if not plan["complete"]:
+        raise RuntimeError("ecc.dask.markov_mfpt: the pilot walk on the worker was stopped")
     n = int(plan["states"]) + 1
     futures = [
         client.submit(_markov_rows_part, name, plan["plan"], plan["start"], r, threads, pure=False)

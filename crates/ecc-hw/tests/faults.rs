@@ -284,8 +284,10 @@ fn late_replies_survive_when_short_and_trip_the_watchdog_when_long() {
         );
         sane(&r, false);
         assert_eq!(r.report.stop, StopReason::Duration);
+        // One reply per command in the 50 ms: 50 at 1 kHz, fewer when a loaded host makes the
+        // loop skip deadlines (41 were seen at a mean period of 1.17 ms).
         assert!(
-            (45..=55).contains(&r.truth.faults.delayed[2]),
+            (25..=55).contains(&r.truth.faults.delayed[2]),
             "{:?}",
             r.truth.faults.delayed
         );
@@ -347,7 +349,14 @@ fn a_motor_error_stops_at_once_through_the_program() {
             "the first faulty reading stops the loop"
         );
         assert!(r.truth.faults.errors[1] >= 1);
-        assert!(r.log.unwrap().samples > 900);
+        // Every tick up to the stop is in the log (about 1000; fewer when a loaded host made the
+        // loop skip deadlines, which CI once saw fall below 900).
+        let log = r.log.unwrap();
+        assert!(
+            log.samples + log.dropped == r.report.ticks && log.samples > 500,
+            "{log:?} of {} ticks",
+            r.report.ticks
+        );
         std::fs::remove_dir_all(&dir).ok();
     }
 }

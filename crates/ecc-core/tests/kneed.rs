@@ -451,14 +451,27 @@ proptest! {
     ) {
         let m = model(p);
         let x0 = KneedState::new(th, w);
-        let traj = integrate(|v| {
+        let f = |v: &SVector<f64, 6>| {
             let s = KneedState::from_vector(v);
             let dd = m.forward_dynamics(&s, &Vector2::zeros());
             SVector::<f64, 6>::new(v[3], v[4], v[5], dd[0], dd[1], dd[2])
-        }, x0.to_vector(), 2e-4, 1500);
+        };
         let e0 = oracle_energy(&p, &x0);
-        let drift = traj.iter().map(|v| (oracle_energy(&p, &KneedState::from_vector(v)) - e0).abs()).fold(0.0, f64::max);
-        prop_assert!(drift < 1e-9 * scale(&p, &x0), "3-link passive swing drift {:e} J", drift);
+        let drift = |h: f64, n: usize| {
+            integrate(f, x0.to_vector(), h, n)
+                .iter()
+                .map(|v| (oracle_energy(&p, &KneedState::from_vector(v)) - e0).abs())
+                .fold(0.0, f64::max)
+        };
+        let (d, tol) = (drift(2e-4, 1500), 1e-9 * scale(&p, &x0));
+        // Short, light-thighed legs whip the shank fast enough that RK4's own error passes the
+        // tolerance (1.7e-7 J against 2.9e-8 once, legs of 0.15 m, m2 = 0.3, m3 = 4): then the
+        // drift must be the integrator's, falling at its fourth order with the step (1/16 when
+        // halved; 1/8 allows for the chaotic swing's own change), not the model's.
+        if d >= tol {
+            let half = drift(1e-4, 3000);
+            prop_assert!(half < d / 8.0, "3-link passive swing drift {:e} J, {:e} J at half the step", d, half);
+        }
     }
 
     #[test]

@@ -272,6 +272,14 @@ fn cycle_points(s: &AnyStudy, given: Option<Vec<SectionPoint>>, ctl: &Control) -
     }
 }
 
+/// A `start=` point, or the cycle's first point when none was given.
+fn start_point(s: &AnyStudy, given: Option<SectionPoint>, ctl: &Control) -> Result<SectionPoint> {
+    match given {
+        Some(p) => Ok(p),
+        None => Ok(cycle_points(s, None, ctl)?[0]),
+    }
+}
+
 /// The bifurcation diagram over `values` of the parameter `param`: per value `transient` steps,
 /// then `window` recorded steps, their period; and every period doubling located by bisection
 /// on the parameter and confirmed by a multiplier of the period-k orbit crossing −1 (unless
@@ -728,10 +736,7 @@ pub fn py_mfpt<'py>(
     let start_pt = start.map(|a| start_arg(&a)).transpose()?;
     let r32 = range.start as u32..range.end as u32;
     let (res, err) = parallel(py, threads, |ctl| -> Result<Vec<Vec<Option<Rollout>>>> {
-        let x = match start_pt {
-            Some(p) => p,
-            None => cycle_points(&s, None, ctl)?[0],
-        };
+        let x = start_point(&s, start_pt, ctl)?;
         on_study!(&s, |sc| {
             let st = sc.model().state_from_section(&x);
             terrain::rollouts(sc, &st, &cfg, r32.clone(), ctl).map_err(analysis_err)
@@ -826,10 +831,7 @@ pub fn py_markov_mfpt<'py>(
     let cfg = markov_config(sigma, &nodes, &pilot, &seed)?;
     let start_pt = start.map(|a| start_arg(&a)).transpose()?;
     let (res, err) = parallel(py, threads, |ctl| -> Result<markov::MarkovMfpt> {
-        let x = match start_pt {
-            Some(p) => p,
-            None => cycle_points(&s, None, ctl)?[0],
-        };
+        let x = start_point(&s, start_pt, ctl)?;
         on_study!(&s, |sc| {
             let st = sc.model().state_from_section(&x);
             markov::markov_mfpt(sc, &st, &cfg, ctl).map_err(analysis_err)
@@ -916,10 +918,7 @@ pub fn py_markov_plan<'py>(
         py,
         threads,
         |ctl| -> Result<(SectionPoint, Option<markov::MarkovPlan>)> {
-            let x = match start_pt {
-                Some(p) => p,
-                None => cycle_points(&s, None, ctl)?[0],
-            };
+            let x = start_point(&s, start_pt, ctl)?;
             on_study!(&s, |sc| {
                 let st = sc.model().state_from_section(&x);
                 markov::plan(sc, &st, &cfg, ctl)

@@ -277,6 +277,14 @@ pub fn hardware_schemas() -> Vec<(&'static str, &'static str, serde_json::Value)
                     ("compute", latency_schema("read + update + write per tick")),
                     ("overruns", int("ticks that woke a whole period or more late")),
                     ("skipped", int("deadlines skipped by those overruns")),
+                    (
+                        "voluntary_switches",
+                        int("the loop thread's waits over the ticks: one per tick is its sleep; null where the kernel does not count them"),
+                    ),
+                    (
+                        "involuntary_switches",
+                        int("the loop thread's preemptions over the ticks; null where the kernel does not count them"),
+                    ),
                     ("stale_ticks", int("ticks on which some joint had no fresh reading")),
                     ("bus_errors", int("failed reads or writes")),
                     ("clamped_ticks", int("ticks with a torque clamped by the safety limits")),
@@ -316,6 +324,10 @@ pub fn hardware_schemas() -> Vec<(&'static str, &'static str, serde_json::Value)
                     ("sched_fifo", int("SCHED_FIFO priority got; null when none")),
                     ("mlocked", flag("memory locked")),
                     ("cpu", int("the CPU the loop was pinned to; null when not pinned")),
+                    (
+                        "cpu_dma_latency_us",
+                        int("the CPUs' idle exit latency held while the loop ran (PM QoS), us; null when none was held"),
+                    ),
                     ("rt_warnings", array_of(text(""), "what the real-time setup could not get")),
                     ("disable_error", text("the final disable's error (the motors may still be enabled!); null when none")),
                 ],
@@ -686,6 +698,8 @@ pub fn report_json(r: &LoopReport, dropped: u64) -> serde_json::Value {
         "compute": r.compute,
         "overruns": r.overruns,
         "skipped": r.skipped,
+        "voluntary_switches": r.switches.map(|s| s.voluntary),
+        "involuntary_switches": r.switches.map(|s| s.involuntary),
         "stale_ticks": r.stale_ticks,
         "bus_errors": r.bus_errors,
         "clamped_ticks": r.clamped_ticks,
@@ -695,6 +709,7 @@ pub fn report_json(r: &LoopReport, dropped: u64) -> serde_json::Value {
         "sched_fifo": r.rt.fifo_priority,
         "mlocked": r.rt.mlocked,
         "cpu": r.rt.cpu,
+        "cpu_dma_latency_us": r.rt.cpu_dma_latency_us,
         "rt_warnings": r.rt.warnings,
         "disable_error": r.disable_error,
     })

@@ -259,6 +259,9 @@ pub struct RtReport {
     pub mlocked: bool,
     /// Pinned to this CPU.
     pub cpu: Option<usize>,
+    /// The CPUs' idle exit latency held at this many µs while the loop runs (PM QoS, see
+    /// [`RtOptions::cpu_dma_latency_us`]), when granted.
+    pub cpu_dma_latency_us: Option<i32>,
     /// Real-time was asked for (false after `--no-rt`).
     pub requested: bool,
     /// One line per request that was refused, for the user.
@@ -294,6 +297,14 @@ pub struct RtOptions {
     pub mlockall: bool,
     /// Pin the calling thread to this CPU.
     pub cpu: Option<usize>,
+    /// Hold the CPUs' idle exit latency at most this many µs, system-wide, until
+    /// [`leave_realtime`]: a PM QoS request on `/dev/cpu_dma_latency`, as cyclictest makes (0 by
+    /// default). An idle CPU otherwise sleeps in a state it takes time to leave, and a virtual
+    /// CPU halts and is handed back to the hypervisor, which must schedule it again for each
+    /// wake-up. On the 2-vCPU VM of the tests cyclictest woke 1 ms or more late on 5 % of its
+    /// ticks with halting idle, on 0.08 % with the request held (BENCHMARKS.md). The price is
+    /// power: the idle CPUs poll.
+    pub cpu_dma_latency_us: Option<i32>,
 }
 
 impl Default for RtOptions {
@@ -302,6 +313,7 @@ impl Default for RtOptions {
             fifo_priority: Some(DEFAULT_FIFO_PRIORITY),
             mlockall: true,
             cpu: None,
+            cpu_dma_latency_us: Some(0),
         }
     }
 }
@@ -313,6 +325,7 @@ impl RtOptions {
             fifo_priority: None,
             mlockall: false,
             cpu: None,
+            cpu_dma_latency_us: None,
         }
     }
 }
@@ -365,16 +378,102 @@ pub fn setup_realtime(opts: RtOptions) -> RtReport {
                 .push(format!("CPU affinity to CPU {cpu} refused ({e})")),
         }
     }
+    if let Some(us) = opts.cpu_dma_latency_us {
+        match pm_qos::hold(us) {
+            Ok(()) => rep.cpu_dma_latency_us = Some(us),
+            Err(e) => rep.warnings.push(format!(
+                "the CPUs' idle latency was not held at {us} us ({PM_QOS_DEVICE}: {e}); idle \
+                 CPUs may sleep deeply (on a VM: halt) between ticks, which makes wake-ups late; \
+                 to grant it, let the user write {PM_QOS_DEVICE} (a udev rule)"
+            )),
+        }
+    }
     if refused {
         rep.warnings.push(HOW_TO_GRANT.to_owned());
     }
     rep
 }
 
+/// The kernel's PM QoS interface for the CPUs' wake-up latency.
+pub const PM_QOS_DEVICE: &str = "/dev/cpu_dma_latency";
+
+/// The process's one PM QoS request: the kernel keeps it while the file stays open, so every
+/// loop of the process shares it (holders counted; the lowest limit asked for wins until the
+/// last holder leaves).
+mod pm_qos {
+    use std::fs::File;
+    use std::io::Write;
+    use std::sync::{Mutex, PoisonError};
+
+    struct Held {
+        file: File,
+        us: i32,
+        holders: usize,
+    }
+
+    static HELD: Mutex<Option<Held>> = Mutex::new(None);
+
+    fn write(file: &mut File, us: i32) -> std::io::Result<()> {
+        // The device takes a binary s32 (or a hex string); one write of all four bytes.
+        file.write_all(&us.to_ne_bytes())
+    }
+
+    pub(super) fn hold(us: i32) -> std::io::Result<()> {
+        if us < 0 {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!("{us} us is negative"),
+            ));
+        }
+        let mut held = HELD.lock().unwrap_or_else(PoisonError::into_inner);
+        match held.as_mut() {
+            Some(h) => {
+                if us < h.us {
+                    write(&mut h.file, us)?;
+                    h.us = us;
+                }
+                h.holders += 1;
+            }
+            None => {
+                let mut file = std::fs::OpenOptions::new()
+                    .write(true)
+                    .open(super::PM_QOS_DEVICE)?;
+                write(&mut file, us)?;
+                *held = Some(Held { file, us, holders: 1 });
+            }
+        }
+        Ok(())
+    }
+
+    pub(super) fn release() {
+        let mut held = HELD.lock().unwrap_or_else(PoisonError::into_inner);
+        if let Some(h) = held.as_mut() {
+            h.holders -= 1;
+            if h.holders == 0 {
+                // Closing the file withdraws the request.
+                *held = None;
+            }
+        }
+    }
+
+    /// The limit held now, if any (for the tests).
+    #[cfg(test)]
+    pub(super) fn held() -> Option<(i32, usize)> {
+        HELD.lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .as_ref()
+            .map(|h| (h.us, h.holders))
+    }
+}
+
 /// Returns the calling thread to SCHED_OTHER if [`setup_realtime`] gave it SCHED_FIFO (what runs
-/// after the loop — the summary, closing the log — has no deadline).
+/// after the loop — the summary, closing the log — has no deadline), and withdraws its share of
+/// the idle-latency request. Once per [`setup_realtime`].
 #[allow(unsafe_code)]
 pub fn leave_realtime(rep: &RtReport) {
+    if rep.cpu_dma_latency_us.is_some() {
+        pm_qos::release();
+    }
     if rep.fifo_priority.is_some() {
         let param = libc::sched_param { sched_priority: 0 };
         // SAFETY: a valid sched_param for the call's duration; pid 0 is the calling thread.
@@ -399,6 +498,47 @@ pub fn set_thread_fifo(thread: libc::pthread_t, prio: i32) -> Result<(), std::io
     } else {
         Err(std::io::Error::from_raw_os_error(rc))
     }
+}
+
+/// How often a thread gave up its CPU: `voluntary` when it waited for something (a sleep, a
+/// blocking read, a lock), `involuntary` when something else took the CPU (a higher-priority
+/// thread, the kernel). A loop that blocks only in its sleep switches voluntarily at most once
+/// per tick; more is a tick waiting on something. Neither count sees a hypervisor taking the
+/// whole virtual CPU away (steal), which is invisible to the guest's scheduler.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ContextSwitches {
+    /// The thread waited (`ru_nvcsw`).
+    pub voluntary: u64,
+    /// The thread was preempted (`ru_nivcsw`).
+    pub involuntary: u64,
+}
+
+impl ContextSwitches {
+    /// The switches since `earlier` (a snapshot of the same thread).
+    pub fn since(self, earlier: Self) -> Self {
+        Self {
+            voluntary: self.voluntary.saturating_sub(earlier.voluntary),
+            involuntary: self.involuntary.saturating_sub(earlier.involuntary),
+        }
+    }
+}
+
+/// The calling thread's context switches so far (`getrusage(RUSAGE_THREAD)`), or `None` where
+/// the kernel does not say.
+#[allow(unsafe_code)]
+pub fn thread_switches() -> Option<ContextSwitches> {
+    let mut ru = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+    // SAFETY: `ru` is valid for writing a `rusage`; RUSAGE_THREAD asks about the calling thread.
+    let rc = unsafe { libc::getrusage(libc::RUSAGE_THREAD, ru.as_mut_ptr()) };
+    if rc != 0 {
+        return None;
+    }
+    // SAFETY: getrusage filled it (rc == 0); it was zeroed before in any case.
+    let ru = unsafe { ru.assume_init() };
+    Some(ContextSwitches {
+        voluntary: u64::try_from(ru.ru_nvcsw).unwrap_or(0),
+        involuntary: u64::try_from(ru.ru_nivcsw).unwrap_or(0),
+    })
 }
 
 /// The calling thread's scheduling policy and priority (`libc::SCHED_*`).
@@ -439,6 +579,29 @@ fn set_fifo(prio: i32) -> Result<(), std::io::Error> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_thread_that_sleeps_switches_voluntarily_and_one_that_computes_does_not() {
+        std::thread::spawn(|| {
+            let a = thread_switches().unwrap();
+            for _ in 0..5 {
+                sleep_until(now_ns() + 200_000);
+            }
+            let b = thread_switches().unwrap();
+            assert!(b.since(a).voluntary >= 5, "{:?}", b.since(a));
+            // Pure computation (and reading the clock) never waits.
+            let mut x = 1u64;
+            for _ in 0..1_000_000 {
+                x = std::hint::black_box(x.wrapping_mul(3).wrapping_add(now_ns() & 1));
+            }
+            let c = thread_switches().unwrap();
+            assert_eq!(c.since(b).voluntary, 0, "{:?}", c.since(b));
+            // `since` an impossible later snapshot saturates rather than wrapping.
+            assert_eq!(a.since(c), ContextSwitches::default());
+        })
+        .join()
+        .unwrap();
+    }
 
     #[test]
     fn histogram_quantiles_are_exact_at_bin_resolution() {
@@ -492,10 +655,47 @@ mod tests {
             fifo_priority: Some(200),
             mlockall: false,
             cpu: Some(100_000),
+            cpu_dma_latency_us: Some(-1),
         });
         assert!(rep.requested);
         assert_eq!(rep.fifo_priority, None);
         assert_eq!(rep.cpu, None);
-        assert_eq!(rep.warnings.len(), 2, "{:?}", rep.warnings);
+        assert_eq!(rep.cpu_dma_latency_us, None);
+        assert_eq!(rep.warnings.len(), 3, "{:?}", rep.warnings);
+        assert!(
+            rep.warnings[2].contains("-1 us is negative"),
+            "{:?}",
+            rep.warnings
+        );
+    }
+
+    /// The idle-latency request is the process's: shared by its loops, the lowest limit kept,
+    /// withdrawn when the last one leaves. Where the device cannot be written (no root, a
+    /// container without it) each request is a warning instead, which this checks too.
+    #[test]
+    fn the_idle_latency_request_is_held_until_the_last_loop_leaves() {
+        let only = |us| RtOptions {
+            cpu_dma_latency_us: Some(us),
+            ..RtOptions::off()
+        };
+        let a = setup_realtime(only(20));
+        if a.cpu_dma_latency_us.is_none() {
+            assert!(a.warnings[0].contains(PM_QOS_DEVICE), "{:?}", a.warnings);
+            assert_eq!(pm_qos::held(), None);
+            return;
+        }
+        assert_eq!(pm_qos::held(), Some((20, 1)));
+        let b = setup_realtime(only(0));
+        assert_eq!(b.cpu_dma_latency_us, Some(0));
+        assert_eq!(pm_qos::held(), Some((0, 2)));
+        // The kernel says what it holds: the lowest request of all its holders (this one, or
+        // another program's lower... there is none lower than 0).
+        let mut now = [0u8; 4];
+        std::io::Read::read_exact(&mut std::fs::File::open(PM_QOS_DEVICE).unwrap(), &mut now).unwrap();
+        assert_eq!(i32::from_ne_bytes(now), 0);
+        leave_realtime(&a);
+        assert_eq!(pm_qos::held(), Some((0, 1)));
+        leave_realtime(&b);
+        assert_eq!(pm_qos::held(), None);
     }
 }

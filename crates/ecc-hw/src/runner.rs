@@ -27,7 +27,8 @@ use ecc_core::control::Status;
 use crate::motor::{Actuators, Error as _, ErrorKind, Fresh, JointReading, Torque};
 use crate::robot::JOINTS;
 use crate::rt::{
-    leave_realtime, now_ns, setup_realtime, Histogram, LatencySummary, RtOptions, RtReport, Ticker,
+    leave_realtime, now_ns, setup_realtime, thread_switches, ContextSwitches, Histogram, LatencySummary,
+    RtOptions, RtReport, Ticker,
 };
 use crate::walker::{Fault, Walker, WalkerSample};
 
@@ -266,6 +267,10 @@ pub struct LoopReport {
     pub overruns: u64,
     /// Deadlines skipped by those overruns.
     pub skipped: u64,
+    /// The loop thread's context switches from the first tick to the last (`None` where the
+    /// kernel does not count them): at most one voluntary switch per tick, its sleep, when no
+    /// tick waits on anything.
+    pub switches: Option<ContextSwitches>,
     /// Ticks on which some joint had no fresh reading.
     pub stale_ticks: u64,
     /// Failed reads or writes.
@@ -356,6 +361,7 @@ pub fn run_with_link<A: Actuators>(
         compute: LatencySummary::default(),
         overruns: 0,
         skipped: 0,
+        switches: None,
         stale_ticks: 0,
         bus_errors: 0,
         clamped_ticks: 0,
@@ -390,6 +396,7 @@ pub fn run_with_link<A: Actuators>(
     let mut corrupt_seen = link(act);
     // When the previous tick's commands (and with them the requests the replies answer) went out.
     let mut t_written = t_start;
+    let switches_start = thread_switches();
 
     let stop_reason = loop {
         let tick = ticker.wait();
@@ -516,6 +523,10 @@ pub fn run_with_link<A: Actuators>(
         }
     };
 
+    // The ticks' switches, not the safe stop's (which waits for the motors' answers).
+    report.switches = thread_switches()
+        .zip(switches_start)
+        .map(|(end, start)| end.since(start));
     // The safe stop: zero torque first (a motor that misses the disable frame at least holds
     // no torque), then disable every motor.
     let _ = act.command_torque(&[Torque::ZERO; JOINTS]);

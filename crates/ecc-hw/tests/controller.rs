@@ -12,12 +12,24 @@ use ecc_hw::app::{execute, AppConfig};
 use ecc_hw::runner::StopReason;
 use support::python_on_log;
 
+/// `execute(cfg)`, again while it stops short of its duration right after the machine stalled.
+fn walk_on_time(what: &str, cfg: &AppConfig) -> ecc_hw::app::Outcome {
+    support::witness::on_time(
+        what,
+        3,
+        || execute(cfg, Arc::new(AtomicBool::new(false))).unwrap(),
+        |out| (out.report.stop != StopReason::Duration).then(|| out.report.stop.to_string()),
+    )
+}
+
 /// Runs `cfg` (10 s on the in-process virtual robot), prints the summary and checks what every
 /// walk must show: the duration reached, ≥ 10 steps counted alike by the controller (from the
 /// encoders) and by the robot, the motors disabled at the end, a forward speed, and the stance
 /// foot flat with the ZMP 5 mm inside the sole.
+/// A walk that stops short right after the machine itself stalled is walked again, up to three
+/// times (`support::witness`).
 fn walk_and_check(cfg: &AppConfig) -> ecc_hw::app::Outcome {
-    let out = execute(cfg, Arc::new(AtomicBool::new(false))).unwrap();
+    let out = walk_on_time("the walk", cfg);
     let (r, truth) = (&out.report, out.truth.unwrap());
     eprintln!(
         "{}",
@@ -245,8 +257,7 @@ fn fifo_permitted(prio: i32) -> Result<(), String> {
     std::thread::spawn(move || {
         let rep = ecc_hw::rt::setup_realtime(ecc_hw::rt::RtOptions {
             fifo_priority: Some(prio),
-            mlockall: false,
-            cpu: None,
+            ..ecc_hw::rt::RtOptions::off()
         });
         ecc_hw::rt::leave_realtime(&rep);
         if rep.fifo_priority.is_some() {
@@ -293,8 +304,7 @@ fn walks_ten_seconds_beside_a_cpu_hog_on_every_core() {
         let mut cfg: AppConfig =
             toml::from_str(&format!("duration = 10.0\n[virtual_robot]\nbus = \"{bus}\"")).unwrap();
         cfg.no_log = true;
-        let out = execute(&cfg, Arc::new(AtomicBool::new(false))).unwrap();
-        results.push((bus, out));
+        results.push((bus, walk_on_time(&format!("{bus} beside the hogs"), &cfg)));
     }
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     for h in hogs {
@@ -366,6 +376,27 @@ fn bad_motor_configuration_is_refused_before_anything_opens() {
     );
     check("[walker.safety]\nwatchdog_ms = 0.0", "watchdog_ms");
     check("[realtime]\nfifo_priority = 100", "realtime.fifo_priority");
+    // The idle-latency request: µs, or false for none; nothing else.
+    for (text, needle) in [
+        ("[realtime]\ncpu_dma_latency_us = -3", "cpu_dma_latency_us = -3"),
+        (
+            "[realtime]\ncpu_dma_latency_us = true",
+            "cpu_dma_latency_us = true",
+        ),
+        ("[realtime]\ncpu_dma_latency_us = 1e12", "cpu_dma_latency_us"),
+    ] {
+        let e = parse(text).unwrap_err().to_string();
+        assert!(e.contains(needle), "{e:?} does not mention {needle:?}");
+    }
+    let rt = |text: &str| parse(text).unwrap().realtime.options().cpu_dma_latency_us;
+    assert_eq!(rt(""), Some(0));
+    assert_eq!(rt("[realtime]\ncpu_dma_latency_us = 50"), Some(50));
+    assert_eq!(rt("[realtime]\ncpu_dma_latency_us = false"), None);
+    assert_eq!(
+        rt("[realtime]\nenabled = false"),
+        None,
+        "--no-rt asks for nothing"
+    );
     check("[virtual_robot]\nfifo_priority = 120", "fifo_priority");
     check("[walker]\nmodel = { m_h = -3.0 }", "m_h");
     check("[virtual_robot]\nfeet = { inertia = 0.0 }", "feet.inertia");

@@ -7,7 +7,7 @@ mod support;
 
 use std::fmt;
 use std::sync::atomic::AtomicBool;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use ecc_core::model::compass::CompassModel;
 use ecc_core::state::CompassState;
@@ -52,6 +52,26 @@ struct FakeRobot {
     /// Every torque ever commanded.
     commands: Vec<[f64; JOINTS]>,
     commands_after_disable: u32,
+    /// The torques the motors hold, and since when: the machine moves on under them in wall
+    /// time, as a real one does however late the loop is (a plant advanced one period per
+    /// command froze while a loaded host stalled the loop, and the walker, whose clock is the
+    /// wall's, then saw its joints lag the reference: a false frozen-encoder stop in CI).
+    held: ([f64; JOINTS], Option<Instant>),
+    /// The readings the replies carry: the machine when the last command reached it (both
+    /// buses are request–reply, `ecc_hw::runner::reply_age`).
+    reply: [JointReading; JOINTS],
+}
+
+impl FakeRobot {
+    /// Runs the machine under the held torques up to now.
+    fn catch_up(&mut self) {
+        let now = Instant::now();
+        if let (true, Some(since)) = (self.enabled, self.held.1) {
+            let dt = now.duration_since(since).as_secs_f64();
+            self.m.run(&self.held.0, dt);
+        }
+        self.held.1 = Some(now);
+    }
 }
 
 impl ErrorType for FakeRobot {
@@ -84,14 +104,14 @@ impl Actuators for FakeRobot {
             self.commands_after_disable += 1;
         }
         self.commands.push(t);
-        if self.enabled {
-            self.m.run(&t, 1e-3);
-        }
+        self.catch_up();
+        self.reply = self.m.readings();
+        self.held.0 = t;
         Ok(())
     }
     fn read(&mut self, out: &mut [JointReading]) -> Result<Fresh, FakeError> {
         self.tick += 1;
-        let r = self.m.readings();
+        let r = self.reply;
         let mut fresh = Fresh(0b111);
         match self.script {
             Script::Disconnect(k) if self.tick >= k => return Err(FakeError(ErrorKind::Disconnected)),
@@ -111,14 +131,18 @@ impl Actuators for FakeRobot {
 fn robot(script: Script) -> (FakeRobot, Walker) {
     let cfg = WalkerConfig::default();
     let x0 = CompassState::new(cfg.theta0, cfg.dtheta0);
+    let m = Machine::new(mismatched(0.1), x0);
+    let reply = m.readings();
     let r = FakeRobot {
-        m: Machine::new(mismatched(0.1), x0),
+        m,
         script,
         tick: 0,
         enabled: false,
         disable_calls: 0,
         commands: Vec::new(),
         commands_after_disable: 0,
+        held: ([0.0; JOINTS], None),
+        reply,
     };
     (r, Walker::new(cfg).unwrap())
 }
@@ -140,25 +164,44 @@ fn assert_safe_stop(r: &FakeRobot) {
 #[test]
 fn walks_and_logs_in_real_time() {
     let _one_at_a_time = support::realtime_slot();
-    let (mut r, mut w) = robot(Script::Healthy);
     let dir = std::env::temp_dir().join(format!("ecc-runner-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("walk.mcap");
-    let model = CompassModel::new(w.config().params().unwrap()).unwrap();
-    let log = LogThread::spawn(&path, LogMeta::new("fig8", "test"), model).unwrap();
-    let stop = AtomicBool::new(false);
-    let rep = run(&mut r, &mut w, &opts(4.0), &stop, &mut |t| log.send(t));
-    let stats = log.finish(&rep).unwrap();
+    let (r, rep, stats) = support::witness::on_time(
+        "the 4 s walk",
+        3,
+        || {
+            let (mut r, mut w) = robot(Script::Healthy);
+            let model = CompassModel::new(w.config().params().unwrap()).unwrap();
+            let log = LogThread::spawn(&path, LogMeta::new("fig8", "test"), model).unwrap();
+            let stop = AtomicBool::new(false);
+            let rep = run(&mut r, &mut w, &opts(4.0), &stop, &mut |t| log.send(t));
+            let stats = log.finish(&rep).unwrap();
+            (r, rep, stats)
+        },
+        |(_, rep, _)| (rep.stop != StopReason::Duration).then(|| rep.stop.to_string()),
+    );
     eprintln!(
-        "{} steps, {:.3} m/s, period {}, compute {}, overruns {}, dropped {}",
+        "{} steps, {:.3} m/s, period {}, compute {}, overruns {}, dropped {}, switches {:?}",
         rep.steps,
         rep.speed(),
         rep.period,
         rep.compute,
         rep.overruns,
-        stats.dropped
+        stats.dropped,
+        rep.switches
     );
     assert_eq!(rep.stop, StopReason::Duration);
+    // Nothing in a tick waits — not the walker, not the log's channel, not this machine (which
+    // has no kernel path behind it, unlike a pty): the thread gave its CPU up of its own accord
+    // only to sleep until a deadline, at most once per tick.
+    let sw = rep.switches.expect("Linux counts a thread's context switches");
+    assert!(
+        sw.voluntary <= rep.ticks,
+        "the loop waited {} times in {} ticks",
+        sw.voluntary,
+        rep.ticks
+    );
     assert!(rep.steps >= 4, "{rep:?}");
     assert_eq!(rep.steps, r.m.sim.steps());
     assert!(rep.ticks > 3000);
@@ -206,6 +249,7 @@ print(json.dumps({"counts": counts, "report": report, "channels": channels}))
     }
     assert_eq!(v["counts"]["/joint_state"].as_u64().unwrap(), stats.samples);
     // The channels a live view declares before it serves are the log's, in its order.
+    let model = CompassModel::new(WalkerConfig::default().params().unwrap()).unwrap();
     let declared: Vec<serde_json::Value> = log_channels(&model, false)
         .unwrap()
         .into_iter()

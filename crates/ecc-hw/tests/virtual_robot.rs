@@ -395,10 +395,12 @@ fn slcan_session_over_the_pty() {
     assert_eq!(t.enabled, [true; 3]);
     assert!(!t.released, "enabled but not yet commanded: still held");
 
-    // Torque commands release the robot; every reply matches the truth around it.
-    let start = Instant::now();
+    // Torque commands release the robot; every reply matches the truth around it. A fixed
+    // number of exchanges, 2 ms apart at least: a count of what fits in a wall-clock window is
+    // the host's speed, not the robot's (a loaded CI host managed fewer than 30 in 0.4 s).
+    const ROUNDS: u64 = 150;
     let mut checked = 0u64;
-    while start.elapsed() < Duration::from_millis(400) {
+    for _ in 0..ROUNDS {
         for (i, &id) in ids.iter().enumerate() {
             let cmd = MitCommand::torque(0.0).encode(&RANGES).unwrap();
             let before = robot.truth();
@@ -421,9 +423,13 @@ fn slcan_session_over_the_pty() {
         std::thread::sleep(Duration::from_millis(2));
     }
     let t = robot.truth();
-    // Most of the 0.4 s, unless a loaded machine stalled the robot's threads (clock slips).
-    assert!(t.released && (t.t > 0.3 || t.time_slips > 0), "{t}");
-    assert!(checked > 30);
+    // The robot's clock ran through the sleeps at least, unless a loaded machine stalled the
+    // robot's threads (clock slips).
+    assert!(
+        t.released && (t.t >= ROUNDS as f64 * 2e-3 - 0.01 || t.time_slips > 0),
+        "{t}"
+    );
+    assert_eq!(checked, ROUNDS * ids.len() as u64);
     assert_eq!(t.device.commands, checked);
     assert!(t.device.replies >= 3 + checked);
     // The robot moved: the stance ankle turned forward.

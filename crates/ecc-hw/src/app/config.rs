@@ -136,6 +136,34 @@ pub struct RealtimeConfig {
     pub mlockall: bool,
     /// CPU to pin to.
     pub cpu: Option<usize>,
+    /// The CPUs' idle exit latency held while the loop runs, µs (PM QoS on
+    /// `/dev/cpu_dma_latency`, [`RtOptions::cpu_dma_latency_us`]); `false` holds none. Default 0.
+    #[serde(deserialize_with = "latency_or_false")]
+    pub cpu_dma_latency_us: Option<i32>,
+}
+
+/// `cpu_dma_latency_us`: a number of µs (0 or more), or `false` for none.
+fn latency_or_false<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<i32>, D::Error> {
+    #[derive(serde::Deserialize)]
+    #[serde(untagged)]
+    enum Latency {
+        Us(i64),
+        Flag(bool),
+    }
+    use serde::de::Error;
+    match <Latency as serde::Deserialize>::deserialize(d)? {
+        Latency::Us(us) => i32::try_from(us)
+            .ok()
+            .filter(|&us| us >= 0)
+            .map(Some)
+            .ok_or_else(|| {
+                D::Error::custom(format!("cpu_dma_latency_us = {us}: give 0 or more µs, or false"))
+            }),
+        Latency::Flag(false) => Ok(None),
+        Latency::Flag(true) => Err(D::Error::custom(
+            "cpu_dma_latency_us = true: give a number of µs (0 keeps the CPUs awake), or false",
+        )),
+    }
 }
 
 impl Default for RealtimeConfig {
@@ -145,6 +173,7 @@ impl Default for RealtimeConfig {
             fifo_priority: crate::rt::DEFAULT_FIFO_PRIORITY,
             mlockall: true,
             cpu: None,
+            cpu_dma_latency_us: RtOptions::default().cpu_dma_latency_us,
         }
     }
 }
@@ -157,6 +186,7 @@ impl RealtimeConfig {
                 fifo_priority: Some(self.fifo_priority),
                 mlockall: self.mlockall,
                 cpu: self.cpu,
+                cpu_dma_latency_us: self.cpu_dma_latency_us,
             }
         } else {
             RtOptions::off()

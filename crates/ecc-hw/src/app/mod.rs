@@ -56,6 +56,7 @@
 //! fifo_priority = 80           # SCHED_FIFO when permitted (a refusal is one warning)
 //! mlockall = true
 //! cpu = 1                      # default: any
+//! cpu_dma_latency_us = 0       # idle CPUs' exit latency held while the loop runs (PM QoS); false: none
 //!
 //! [virtual_robot]              # only for kind = "virtual" (virtual_robot::VirtualRobotConfig)
 //! mismatch = 0.10              # default here 0.10 (the robot's own default is 0)

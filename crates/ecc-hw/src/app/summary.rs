@@ -71,15 +71,26 @@ pub fn summary(out: &Outcome) -> String {
             r.ticks, r.overruns, r.skipped, r.stale_ticks, r.bus_errors, r.clamped_ticks
         ),
     );
+    if let Some(s) = r.switches {
+        line(
+            "switches",
+            format!(
+                "{} voluntary (a tick's sleep is one), {} involuntary (preempted)",
+                s.voluntary, s.involuntary
+            ),
+        );
+    }
     let rt = &r.rt;
     line(
         "realtime",
         if rt.requested {
             format!(
-                "SCHED_FIFO {}, mlockall {}, cpu {}",
+                "SCHED_FIFO {}, mlockall {}, cpu {}, idle latency {}",
                 rt.fifo_priority.map_or("refused".into(), |p| p.to_string()),
                 if rt.mlocked { "yes" } else { "refused" },
-                rt.cpu.map_or("any".into(), |c| c.to_string())
+                rt.cpu.map_or("any".into(), |c| c.to_string()),
+                rt.cpu_dma_latency_us
+                    .map_or("not held".into(), |us| format!("held at {us} µs")),
             )
         } else {
             "off (--no-rt): SCHED_OTHER, memory not locked".into()

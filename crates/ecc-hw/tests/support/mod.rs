@@ -2,6 +2,8 @@
 //! between ticks, with a light swing foot of inertia `I_F` on the ankle axis.
 #![allow(dead_code)]
 
+pub mod witness;
+
 use ecc_core::control::{ControlOutput, Controller, Status};
 use ecc_core::model::compass::CompassModel;
 use ecc_core::nalgebra::Vector2;

@@ -301,9 +301,9 @@ pub struct RtOptions {
     /// [`leave_realtime`]: a PM QoS request on `/dev/cpu_dma_latency`, as cyclictest makes (0 by
     /// default). An idle CPU otherwise sleeps in a state it takes time to leave, and a virtual
     /// CPU halts and is handed back to the hypervisor, which must schedule it again for each
-    /// wake-up. On the 2-vCPU VM of the tests cyclictest woke 1 ms or more late on 5 % of its
-    /// ticks with halting idle, on 0.08 % with the request held (BENCHMARKS.md). The price is
-    /// power: the idle CPUs poll.
+    /// wake-up. On the 2-vCPU VM of the tests cyclictest woke 1 ms or more late on 0.2–5 % of
+    /// its ticks with halting idle, on 0.08–0.14 % with the request held (BENCHMARKS.md). The
+    /// price is power: the idle CPUs poll.
     pub cpu_dma_latency_us: Option<i32>,
 }
 

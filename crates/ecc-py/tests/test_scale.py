@@ -256,7 +256,8 @@ def test_dask_markov_chain_equals_the_single_process_one(client: Any) -> None:
         ecc.markov_estimate(plan["plan"], full["indptr"][:-1], full["columns"], full["probabilities"], full["outside"], full["steps"])
 
 
-def test_a_worker_killed_mid_run_loses_and_duplicates_nothing(client: Any) -> None:
+@pytest.mark.parametrize("when", ["at_once", "mid_run"])
+def test_a_worker_killed_mid_run_loses_and_duplicates_nothing(client: Any, when: str) -> None:
     import signal
     import threading
     import time
@@ -268,28 +269,42 @@ def test_a_worker_killed_mid_run_loses_and_duplicates_nothing(client: Any) -> No
     t0 = time.perf_counter()
     whole = ecc.basin(GOSWAMI, xs, ys, max_steps=30, threads=1)
     alone = time.perf_counter() - t0
+    client.wait_for_workers(2, timeout=60)
     pids = client.run(os.getpid)
     victim = sorted(pids)[0]
     killed = threading.Event()
+    # At once: while the run hands out its first tasks (a broadcast scatter of the grid once
+    # waited for ever on a worker killed then). Mid-run: well inside it (two workers take about
+    # half the single-process time).
+    delay = 0.0 if when == "at_once" else min(0.25 * alone, 2.0)
 
     def kill_one() -> None:
-        # Well inside the run (two workers take about half the single-process time): the worker
-        # process dies as a crash would end it; its nanny starts a new one and the scheduler
-        # runs the tasks it held again.
-        time.sleep(min(0.25 * alone, 2.0))
+        # The worker process dies as a crash would end it; its nanny starts a new one and the
+        # scheduler runs the tasks it held again.
+        time.sleep(delay)
         os.kill(pids[victim], signal.SIGKILL)
         killed.set()
 
+    result: dict[str, Any] = {}
+
+    def run() -> None:
+        result["table"] = ecc.dask.basin(client, GOSWAMI, xs, ys, max_steps=30, chunk=16, threads=1)
+
+    # The run in a thread of its own, so that a hang fails the test instead of stopping the suite.
+    runner = threading.Thread(target=run, daemon=True)
     k = threading.Thread(target=kill_one)
-    k.start()
     t1 = time.perf_counter()
-    d = ecc.dask.basin(client, GOSWAMI, xs, ys, max_steps=30, chunk=16, threads=1)
+    runner.start()
+    k.start()
+    runner.join(timeout=300)
     took = time.perf_counter() - t1
     k.join()
-    print(f"single process {alone:.2f} s, on the cluster with a worker killed {took:.2f} s")
+    assert not runner.is_alive(), f"the run hung after a worker was killed {when}"
+    d = result["table"]
+    print(f"single process {alone:.2f} s, on the cluster with a worker killed {when} {took:.2f} s")
     assert killed.is_set()
-    # The run outlived the kill: the cluster did lose a worker mid-run.
-    assert took > min(0.25 * alone, 2.0), (alone, took)
+    # The run outlived the kill: the cluster did lose a worker during it.
+    assert took > delay, (alone, took)
     assert np.array_equal(d["fate"], whole["fate"]) and np.array_equal(d["steps"], whole["steps"])
     assert d["why"] == whole["why"] and d["complete"]
     client.wait_for_workers(2, timeout=60)

@@ -92,9 +92,10 @@ def basin(
     cycle = ecc.cycle(name)["points"]
     kw: dict[str, Any] = dict(axes=axes, fixed=fixed, max_steps=max_steps, conv_tol=conv_tol, cycle=cycle, threads=threads)
     n = len(xs) * len(ys)
-    # One copy of the grid on the cluster, not one per task.
-    xs_f, ys_f = client.scatter([xs, ys], broadcast=True)
-    futures = [client.submit(_basin_part, name, xs_f, ys_f, r, kw, pure=False) for r in _ranges(n, chunk)]
+    # The axes travel with every task (16 kB for a 1000 x 1000 grid): data scattered to the
+    # workers instead dies with the worker that holds it, and a broadcast scatter waited for
+    # ever on a worker killed while it ran (tests/test_scale.py kills one mid-run).
+    futures = [client.submit(_basin_part, name, xs, ys, r, kw, pure=False) for r in _ranges(n, chunk)]
     fate = np.empty(n, dtype=np.int8)
     steps = np.empty(n, dtype=np.uint32)
     why: list[Optional[str]] = [None] * n

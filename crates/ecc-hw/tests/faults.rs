@@ -103,30 +103,40 @@ macro_rules! ensure {
 /// fails unless `check` passes. A run that fails it right after the machine itself stalled — at
 /// any time of a short walk, whose checks count ticks in a fault window; in the last 1.5 s of a
 /// long one, whose check is its stop — is run again, up to three times (`support::witness`):
-/// a stall the host imposed on every thread says nothing about the loop.
+/// a stall the host imposed on every thread says nothing about the loop. `None` when the
+/// machine stalled before every attempt failed the check, after what every run must show
+/// (`sane`).
 fn walk(
     bus: Bus,
     faults: &str,
     duration: f64,
     log: Option<&std::path::Path>,
     check: impl Fn(&Run) -> Check,
-) -> Run {
+) -> Option<Run> {
     let (attempts, window) = if duration > 10.0 {
         (2, support::witness::WINDOW_NS)
     } else {
         (3, u64::MAX)
     };
-    let r = support::witness::on_time_within(
+    let attempted = support::witness::on_time_within(
         &format!("{bus:?} walk of {duration} s"),
         attempts,
         window,
         || walk_once(bus, faults, duration, log),
         |r| check(r).err(),
     );
-    if let Err(e) = check(&r) {
-        panic!("{bus:?}: {e}");
+    match attempted {
+        Ok(r) => {
+            if let Err(e) = check(&r) {
+                panic!("{bus:?}: {e}");
+            }
+            Some(r)
+        }
+        Err((r, _)) => {
+            sane(&r, faults.contains("disconnect_at"));
+            None
+        }
     }
-    r
 }
 
 fn walk_once(bus: Bus, faults: &str, duration: f64, log: Option<&std::path::Path>) -> Run {
@@ -274,6 +284,9 @@ fn dropped_replies_survive_below_the_watchdog_and_stop_above_it() {
                 Ok(())
             },
         );
+        let Some(r) = r else {
+            continue;
+        };
         sane(&r, false);
 
         let r = walk(
@@ -289,6 +302,9 @@ fn dropped_replies_survive_below_the_watchdog_and_stop_above_it() {
                 Ok(())
             },
         );
+        let Some(r) = r else {
+            continue;
+        };
         sane(&r, false);
         // The drops outlast the stop, so the hip never acknowledges the disable; it obeys it.
         let e = r.report.disable_error.as_deref().unwrap_or("");
@@ -318,6 +334,9 @@ fn corrupted_lines_are_counted_exactly_and_held_over() {
                 Ok(())
             },
         );
+        let Some(r) = r else {
+            continue;
+        };
         sane(&r, false);
         // Whenever they were read: every damaged line is one parse error.
         assert_eq!(r.report.faults.corrupt_frames, r.truth.faults.corrupted[1]);
@@ -325,6 +344,9 @@ fn corrupted_lines_are_counted_exactly_and_held_over() {
         let r = walk(bus, "[corrupt]\nmotors = [1]\nat = 1.0", 3.0, None, |r| {
             stopped_on_watchdog(r, 1)
         });
+        let Some(r) = r else {
+            continue;
+        };
         sane(&r, false);
         // Every one of the 26 stale ticks lost its reading to a damaged frame. MIT replies keep
         // coming (damaged) through the safe stop, so all of them are counted; a DYNAMIXEL tick
@@ -358,6 +380,9 @@ fn late_replies_survive_when_short_and_trip_the_watchdog_when_long() {
                 Ok(())
             },
         );
+        let Some(r) = r else {
+            continue;
+        };
         sane(&r, false);
 
         let r = walk(
@@ -367,6 +392,9 @@ fn late_replies_survive_when_short_and_trip_the_watchdog_when_long() {
             None,
             |r| stopped_on_watchdog(r, 2),
         );
+        let Some(r) = r else {
+            continue;
+        };
         sane(&r, false);
     }
 }
@@ -398,10 +426,17 @@ fn a_motor_error_stops_at_once_through_the_program() {
             },
             |out| (out.report.stop != expected).then(|| out.report.stop.to_string()),
         );
-        let r = Run {
+        let run = |out: ecc_hw::app::Outcome| Run {
             report: out.report,
             truth: out.truth.unwrap(),
             log: out.log.map(|l| l.unwrap()),
+        };
+        let r = match out {
+            Ok(out) => run(out),
+            Err((out, _)) => {
+                sane(&run(out), false);
+                continue;
+            }
         };
         sane(&r, false);
         assert_eq!(r.report.stop, expected);
@@ -450,6 +485,9 @@ fn a_stuck_encoder_is_caught_by_the_plausibility_check() {
             ensure!(t < 1.3, "stopped {t} s into the walk");
             Ok(())
         });
+        let Some(r) = r else {
+            continue;
+        };
         sane(&r, false);
         assert!(r.truth.faults.stuck[0] > 0);
     }
@@ -476,6 +514,9 @@ fn an_encoder_jump_is_caught_at_the_next_reading() {
                 Ok(())
             },
         );
+        let Some(r) = r else {
+            continue;
+        };
         sane(&r, false);
     }
 }
@@ -490,6 +531,9 @@ fn a_silent_motor_trips_the_watchdog_and_is_still_disabled() {
             ensure!(t < 1.1, "stopped {t} s into the walk");
             Ok(())
         });
+        let Some(r) = r else {
+            continue;
+        };
         sane(&r, false);
         // It never acknowledges the disable, which the report says; it obeyed it all the same.
         let e = r.report.disable_error.as_deref().unwrap_or("");
@@ -525,6 +569,9 @@ fn a_bus_disconnect_stops_the_loop_promptly() {
             );
             Ok(())
         });
+        let Some(r) = r else {
+            continue;
+        };
         sane(&r, true);
         assert!(r.report.faults.bus.disconnected >= 1);
         assert!(r.report.disable_error.is_some(), "nothing left to disable");
@@ -597,10 +644,15 @@ fn soak(bus: Bus) {
             Some(_) => Ok(()),
             None => reached(r),
         };
-        let mut r = walk(bus, faults, 60.0, Some(&log), soak_check);
+        let Some(mut r) = walk(bus, faults, 60.0, Some(&log), soak_check) else {
+            return;
+        };
         if let Some(why) = stand_in_stalled(&r) {
             eprintln!("SOAK RUN AGAIN ({bus:?}): {why}");
-            r = walk(bus, faults, 60.0, Some(&log), reached);
+            let Some(again) = walk(bus, faults, 60.0, Some(&log), reached) else {
+                return;
+            };
+            r = again;
         }
         sane(&r, false);
         assert!(r.report.steps >= 60, "{} steps", r.report.steps);

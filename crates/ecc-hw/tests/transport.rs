@@ -129,6 +129,11 @@ struct Adapter {
 impl Adapter {
     /// `refuse`: the command letter answered with BELL.
     fn spawn(play: Play, refuse: Option<u8>) -> Self {
+        Self::spawn_late(play, refuse, Duration::ZERO)
+    }
+
+    /// As [`Self::spawn`], its first answers held back by `late` (a stalled pty or adapter).
+    fn spawn_late(play: Play, refuse: Option<u8>, late: Duration) -> Self {
         let pty = Pty::open().unwrap();
         let master = pty.try_clone_master().unwrap();
         let stop = Arc::new(AtomicBool::new(false));
@@ -136,7 +141,7 @@ impl Adapter {
         let motors = Arc::new(Mutex::new(SimMotors::three()));
         let thread = {
             let (stop, commands, motors) = (stop.clone(), commands.clone(), motors.clone());
-            thread::spawn(move || run_adapter(master, play, refuse, &stop, &commands, &motors))
+            thread::spawn(move || run_adapter(master, play, refuse, late, &stop, &commands, &motors))
         };
         Self {
             pty,
@@ -174,6 +179,7 @@ fn run_adapter(
     mut master: File,
     play: Play,
     refuse: Option<u8>,
+    mut late: Duration,
     stop: &AtomicBool,
     commands: &Mutex<Vec<Command>>,
     motors: &Mutex<SimMotors>,
@@ -244,6 +250,9 @@ fn run_adapter(
                 _ => event(Event::Bell),
             }
         });
+        if !out.is_empty() && !late.is_zero() {
+            thread::sleep(std::mem::take(&mut late));
+        }
         if master.write_all(&out).is_err() {
             break;
         }
@@ -435,6 +444,22 @@ fn slcan_missing_port_names_the_path() {
         std::error::Error::source(&err).is_some(),
         "the serialport error is wrapped"
     );
+}
+
+/// The flushing CRs' answers (this adapter, as many, BELLs an empty line) held up past the
+/// quiet window: they then land as the answers to `C` and `S`. The set-up drains and asks once
+/// more instead of taking the stale BELL for a refusal (seen in CI: "refused `S8`").
+#[test]
+fn slcan_late_flush_answers_are_not_a_refusal() {
+    let adapter = Adapter::spawn_late(Play::Echo, None, Duration::from_millis(120));
+    let mut bus = open_bus(&adapter);
+    let c = adapter.commands();
+    assert_eq!(c.last(), Some(&Command::Open), "{c:?}");
+    assert!(c.contains(&Command::SetBitrate(Bitrate::M1)), "{c:?}");
+    // And the channel is open: a frame goes round.
+    let frame = std_frame(0x123, &[1, 2, 3]);
+    bus.transmit(&frame).unwrap();
+    assert_eq!(receive_within(&mut bus, Duration::from_secs(2)), Some(frame));
 }
 
 #[test]

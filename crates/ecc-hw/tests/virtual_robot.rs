@@ -395,12 +395,15 @@ fn slcan_session_over_the_pty() {
     assert_eq!(t.enabled, [true; 3]);
     assert!(!t.released, "enabled but not yet commanded: still held");
 
-    // Torque commands release the robot; every reply matches the truth around it. A fixed
-    // number of exchanges, 2 ms apart at least: a count of what fits in a wall-clock window is
-    // the host's speed, not the robot's (a loaded CI host managed fewer than 30 in 0.4 s).
+    // Torque commands release the robot; every reply matches the truth around it. Exchanges 2
+    // ms apart at least, for 0.4 s of the robot's own time (its plant falls over soon after,
+    // and a falling plant moves faster than the truth's snapshots bracket), at most 150 rounds.
+    // How many fit is the host's speed, not the robot's (a loaded CI host managed 10 rounds).
     const ROUNDS: u64 = 150;
     let mut checked = 0u64;
-    for _ in 0..ROUNDS {
+    let mut rounds = 0u64;
+    while rounds < ROUNDS && !(robot.truth().released && robot.truth().t >= 0.4) {
+        rounds += 1;
         for (i, &id) in ids.iter().enumerate() {
             let cmd = MitCommand::torque(0.0).encode(&RANGES).unwrap();
             let before = robot.truth();
@@ -426,9 +429,10 @@ fn slcan_session_over_the_pty() {
     // The robot's clock ran through the sleeps at least, unless a loaded machine stalled the
     // robot's threads (clock slips).
     assert!(
-        t.released && (t.t >= ROUNDS as f64 * 2e-3 - 0.01 || t.time_slips > 0),
+        t.released && (t.t >= rounds as f64 * 2e-3 - 0.01 || t.time_slips > 0),
         "{t}"
     );
+    assert!(rounds >= 3, "{rounds} rounds in 0.4 s of the robot's time");
     // Every exchange was decoded by the robot and answered.
     assert_eq!(t.device.commands, checked);
     assert!(t.device.replies >= 3 + checked);

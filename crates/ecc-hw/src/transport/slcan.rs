@@ -164,7 +164,7 @@ impl<P: Read + Write> SlcanBus<P> {
     /// # Errors
     ///
     /// [`Cause::NoAck`] (kind `Timeout`) if the adapter stays silent, [`Cause::Refused`] if it
-    /// answers `S` or `O` with BELL, and I/O errors.
+    /// answers `S` or `O` with BELL twice (asked again after a drain), and I/O errors.
     pub fn open_channel(&mut self, bitrate: Bitrate, ack_timeout: Duration) -> Result<(), TransportError> {
         self.ack_timeout = ack_timeout;
         self.port.discard_output();
@@ -176,7 +176,16 @@ impl<P: Read + Write> SlcanBus<P> {
         // A BELL to `C` means the channel was closed already, which is what we want.
         self.command(Command::Close)?;
         for command in [Command::SetBitrate(bitrate), Command::Open] {
-            if self.command(command)? == Answer::Bell {
+            let mut answer = self.command(command)?;
+            if answer == Answer::Bell {
+                // Answers carry nothing to tell them apart: a BELL may be a flushing CR's,
+                // held up past the quiet window (a loaded host's pty stalled for longer; a USB
+                // adapter can be as slow) and read as this command's. Drained again, the
+                // question is asked once more; an adapter that means it refuses twice.
+                self.discard_input(FLUSH_QUIET.min(ack_timeout / 4), Instant::now() + ack_timeout / 2)?;
+                answer = self.command(command)?;
+            }
+            if answer == Answer::Bell {
                 return Err(self.error(Cause::Refused { command }));
             }
         }

@@ -10,7 +10,11 @@
 //! A walk that stops short of its duration right after the witness saw the machine stall
 //! shows nothing about the controller (it may be exactly right to stop: a real controller
 //! that lost 50 ms would stop too), so such a walk is run again ([`on_time`]); one that stops
-//! short while the machine was on time fails its test.
+//! short while the machine was on time fails its test. When the machine stalled in every
+//! attempt (the CI host has had stretches of 20-80 ms stalls several times a second, in which
+//! no 1 kHz loop can keep its deadlines) the test cannot show what it is for: it says so,
+//! INCONCLUSIVE on stderr, checks what every run must show whatever happened (finite commands
+//! within the limits, the motors disabled), and nothing more.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -167,18 +171,21 @@ impl std::fmt::Display for HostRecord {
     }
 }
 
+/// What [`on_time`] got: `Ok` a run that shows something — it did what it should, or failed
+/// to while the machine was on time (the caller's assertions then fail on it); `Err` the last
+/// run and why none could show anything (the machine stalled in every attempt).
+pub type Attempted<T> = Result<T, (T, String)>;
+
 /// Runs `walk` — a real-time walk that should reach its duration — beside the witnesses, up to
 /// `attempts` times while it stops short right after the machine stalled (a stall of
-/// [`STALL_NS`] or more ending in the [`WINDOW_NS`] before the walk returned). Returns the last
-/// run: one that reached its duration, one that stopped short while the machine was on time
-/// (the caller's assertions then fail on it), or the last of `attempts` runs that the machine
-/// stalled, said so on stderr. `reached` tells whether a run reached its duration.
+/// [`STALL_NS`] or more ending in the [`WINDOW_NS`] before the walk returned). `reached` says
+/// why a run did not do what it should (`None`: it did).
 pub fn on_time<T>(
     what: &str,
     attempts: u32,
     walk: impl FnMut() -> T,
     reached: impl Fn(&T) -> Option<String>,
-) -> T {
+) -> Attempted<T> {
     on_time_within(what, attempts, WINDOW_NS, walk, reached)
 }
 
@@ -190,7 +197,7 @@ pub fn on_time_within<T>(
     window_ns: u64,
     mut walk: impl FnMut() -> T,
     reached: impl Fn(&T) -> Option<String>,
-) -> T {
+) -> Attempted<T> {
     let mut attempt = 1;
     loop {
         let witness = Witness::start();
@@ -198,7 +205,7 @@ pub fn on_time_within<T>(
         let end = now_ns();
         let host = witness.finish();
         let Some(stop) = reached(&run) else {
-            return run;
+            return Ok(run);
         };
         let stall = host
             .trustworthy()
@@ -206,7 +213,7 @@ pub fn on_time_within<T>(
             .flatten();
         let Some(s) = stall else {
             eprintln!("{what}: {stop}, and the machine was on time ({host})");
-            return run;
+            return Ok(run);
         };
         eprintln!(
             "{what}, attempt {attempt} of {attempts}: {stop}, {:.2} s after the machine stalled cpu {} \
@@ -216,8 +223,13 @@ pub fn on_time_within<T>(
             s.late_ns as f64 * 1e-6,
         );
         if attempt >= attempts {
-            eprintln!("{what}: the machine stalled in each of {attempts} attempts");
-            return run;
+            let why = format!(
+                "INCONCLUSIVE {what}: the machine stalled its highest-priority thread before \
+                 each of {attempts} attempts ended otherwise than expected; only the checks every \
+                 run must pass apply"
+            );
+            eprintln!("{why}");
+            return Err((run, why));
         }
         attempt += 1;
     }

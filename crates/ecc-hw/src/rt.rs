@@ -448,7 +448,9 @@ mod pm_qos {
     pub(super) fn release() {
         let mut held = HELD.lock().unwrap_or_else(PoisonError::into_inner);
         if let Some(h) = held.as_mut() {
-            h.holders -= 1;
+            // One release per hold (`leave_realtime` once per `setup_realtime`); a stray one
+            // must not wrap the count and keep the request for ever.
+            h.holders = h.holders.saturating_sub(1);
             if h.holders == 0 {
                 // Closing the file withdraws the request.
                 *held = None;
@@ -525,19 +527,12 @@ impl ContextSwitches {
 
 /// The calling thread's context switches so far (`getrusage(RUSAGE_THREAD)`), or `None` where
 /// the kernel does not say.
-#[allow(unsafe_code)]
 pub fn thread_switches() -> Option<ContextSwitches> {
-    let mut ru = std::mem::MaybeUninit::<libc::rusage>::zeroed();
-    // SAFETY: `ru` is valid for writing a `rusage`; RUSAGE_THREAD asks about the calling thread.
-    let rc = unsafe { libc::getrusage(libc::RUSAGE_THREAD, ru.as_mut_ptr()) };
-    if rc != 0 {
-        return None;
-    }
-    // SAFETY: getrusage filled it (rc == 0); it was zeroed before in any case.
-    let ru = unsafe { ru.assume_init() };
+    use nix::sys::resource::{getrusage, UsageWho};
+    let ru = getrusage(UsageWho::RUSAGE_THREAD).ok()?;
     Some(ContextSwitches {
-        voluntary: u64::try_from(ru.ru_nvcsw).unwrap_or(0),
-        involuntary: u64::try_from(ru.ru_nivcsw).unwrap_or(0),
+        voluntary: u64::try_from(ru.voluntary_context_switches()).unwrap_or(0),
+        involuntary: u64::try_from(ru.involuntary_context_switches()).unwrap_or(0),
     })
 }
 

@@ -97,10 +97,7 @@ fn driver_walks_the_virtual_servos_over_a_pty() {
         }
     }
     let host = witness.finish();
-    let host_stall = host
-        .trustworthy()
-        .then(|| host.longest_stall(loop_start, ecc_hw::rt::now_ns()))
-        .flatten();
+    let host_stall = host.longest_stall(loop_start, ecc_hw::rt::now_ns());
     // A last tick, awaited, so the readings and the truth are milliseconds apart at most.
     act.read(&mut out).unwrap();
     act.command_torque(&tau).unwrap();

@@ -242,10 +242,6 @@ fn stop_time(r: &LoopReport) -> f64 {
     (r.ticks + r.skipped) as f64 * 1e-3
 }
 
-fn watchdog(joint: usize) -> impl Fn(&StopReason) -> bool {
-    move |s| matches!(s, StopReason::Fault(Fault::Watchdog { joint: j, ticks: 26, .. }) if *j == joint)
-}
-
 /// The walk reached its duration.
 fn reached(r: &Run) -> Check {
     ensure!(r.report.stop == StopReason::Duration, "{}", r.report.stop);
@@ -254,7 +250,11 @@ fn reached(r: &Run) -> Check {
 
 /// The walk stopped on joint `joint`'s watchdog, after 26 stale ticks.
 fn stopped_on_watchdog(r: &Run, joint: usize) -> Check {
-    ensure!(watchdog(joint)(&r.report.stop), "{}", r.report.stop);
+    ensure!(
+        matches!(r.report.stop, StopReason::Fault(Fault::Watchdog { joint: j, ticks: 26, .. }) if j == joint),
+        "{}",
+        r.report.stop
+    );
     Ok(())
 }
 

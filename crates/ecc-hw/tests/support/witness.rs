@@ -69,16 +69,12 @@ pub struct HostRecord {
 
 /// The CPUs this process may run on.
 fn cpus() -> Vec<usize> {
-    // SAFETY: `set` is a plain bit set, valid for writing; pid 0 is this thread.
-    #[allow(unsafe_code)]
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
-            return vec![0];
-        }
-        (0..libc::CPU_SETSIZE as usize)
-            .filter(|&c| libc::CPU_ISSET(c, &set))
-            .collect()
+    use nix::sched::{sched_getaffinity, CpuSet};
+    match sched_getaffinity(nix::unistd::Pid::from_raw(0)) {
+        Ok(set) => (0..CpuSet::count())
+            .filter(|&c| set.is_set(c).unwrap_or(false))
+            .collect(),
+        Err(_) => vec![0],
     }
 }
 
@@ -137,8 +133,12 @@ impl HostRecord {
         !self.cpus.is_empty() && self.cpus.iter().all(|c| c.fifo)
     }
 
-    /// The longest stall that ended in `[from_ns, to_ns]`.
+    /// The longest stall that ended in `[from_ns, to_ns]`; none when the witnesses could not
+    /// run at SCHED_FIFO 99 (their lateness then says nothing about the machine).
     pub fn longest_stall(&self, from_ns: u64, to_ns: u64) -> Option<Stall> {
+        if !self.trustworthy() {
+            return None;
+        }
         self.cpus
             .iter()
             .flat_map(|c| &c.stalls)
@@ -207,11 +207,7 @@ pub fn on_time_within<T>(
         let Some(stop) = reached(&run) else {
             return Ok(run);
         };
-        let stall = host
-            .trustworthy()
-            .then(|| host.longest_stall(end.saturating_sub(window_ns), end))
-            .flatten();
-        let Some(s) = stall else {
+        let Some(s) = host.longest_stall(end.saturating_sub(window_ns), end) else {
             eprintln!("{what}: {stop}, and the machine was on time ({host})");
             return Ok(run);
         };
